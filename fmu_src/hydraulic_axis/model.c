@@ -1,0 +1,190 @@
+/* Hydraulic axis physics: servo valve, cylinder, friction and load of one excavator axis.
+ *
+ * The nonlinear model whose linearisation is (29)-(30) of Ha, Nguyen, Rye, Durrant-Whyte, IEEE Trans. Ind. Electron.
+ * 48(1), 2001 (double-rod cylinder at mid-stroke, chamber pressures summing to P_s):
+ *
+ *   M dv/dt                 = A_p p_L - B_v v - F_c tanh(v/v_s) - G x - F_ext      friction model below (30)
+ *   (A_p L / (4 beta)) dp_L/dt = Q_L - A_p v - C_ip p_L                            (30) with V_t = A_p L
+ *   Q_L = C_d K_v u sqrt(max(P_s - sign(u) p_L, 0) / rho)                          b of (30)
+ *
+ * The paper writes sgn(dx1/dt) inside b; the orifice physics uses the spool direction sign(u). They agree whenever
+ * the piston moves in the direction the valve drives it.
+ *
+ * u and F_ext are held over each communication step. States x, v, p_L are integrated by an adaptive embedded
+ * Runge-Kutta 5(4) pair (Dormand-Prince) whose substep size is carried over between steps. End stops at 0 and L are
+ * inelastic: a substep that crosses a stop ends with the piston at the stop and at rest, and the piston stays there
+ * while the net force pushes it into the stop.
+ */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmu_glue.h"
+
+#define R(name) (data->real[R_##name])
+
+/* Local error control of the integrator: weight_i = ATOL_i + RTOL * |y_i|. */
+#define RTOL 1e-9
+static const double ATOL[3] = {1e-12 /* x [m] */, 1e-10 /* v [m/s] */, 1e-2 /* p_L [Pa] */};
+#define MAX_SUBSTEPS 100000000L
+
+typedef struct {
+    double area, damping, coulomb, stiffness, mass, leakage, stroke, v_scale;
+    double k_pressure; /* 4 beta / (A_p L) */
+    double q_gain;     /* C_d K_v u / sqrt(rho), the orifice flow per sqrt(Pa) */
+    double supply, u_sign, f_ext;
+} Coefficients;
+
+static Coefficients coefficients(const ModelData *data) {
+    Coefficients k;
+    k.area = R(A_p);
+    k.damping = R(B_v);
+    k.coulomb = R(F_c);
+    k.stiffness = R(G);
+    k.mass = R(M);
+    k.leakage = R(C_ip);
+    k.stroke = R(L);
+    k.v_scale = R(v_s);
+    k.k_pressure = 4.0 * R(beta) / (R(A_p) * R(L));
+    k.q_gain = R(C_d) * R(K_v) * R(u) / sqrt(R(rho));
+    k.supply = R(P_s);
+    k.u_sign = (R(u) > 0) - (R(u) < 0);
+    k.f_ext = R(F_ext);
+    return k;
+}
+
+/* Net force on the piston. */
+static double net_force(const Coefficients *k, double x, double v, double p) {
+    return k->area * p - k->damping * v - k->coulomb * tanh(v / k->v_scale) - k->stiffness * x - k->f_ext;
+}
+
+/* -1 resting on the lower stop, +1 on the upper stop, 0 free. */
+static int contact_state(const Coefficients *k, double x, double v, double p) {
+    if (x <= 0.0 && v <= 0.0 && net_force(k, x, 0.0, p) <= 0.0) return -1;
+    if (x >= k->stroke && v >= 0.0 && net_force(k, x, 0.0, p) >= 0.0) return 1;
+    return 0;
+}
+
+static void derivatives(const Coefficients *k, int contact, const double y[3], double dy[3]) {
+    const double v = contact ? 0.0 : y[1];
+    const double flow = k->q_gain * sqrt(fmax(k->supply - k->u_sign * y[2], 0.0)); /* Q_L */
+    dy[0] = v;
+    dy[1] = contact ? 0.0 : net_force(k, y[0], v, y[2]) / k->mass;
+    dy[2] = k->k_pressure * (flow - k->area * v - k->leakage * y[2]);
+}
+
+/* One Dormand-Prince 5(4) trial step from y with derivative k1; writes the 5th-order result and returns the scaled
+ * RMS error estimate (<= 1 means accept). k7 receives f(y_new) (first-same-as-last). */
+static double dopri_step(const Coefficients *k, int contact, const double y[3], const double k1[3], double h,
+                         double y_new[3], double k7[3]) {
+    double k2[3], k3[3], k4[3], k5[3], k6[3], tmp[3], err = 0.0;
+    int i;
+    for (i = 0; i < 3; i++) tmp[i] = y[i] + h * (k1[i] / 5.0);
+    derivatives(k, contact, tmp, k2);
+    for (i = 0; i < 3; i++) tmp[i] = y[i] + h * (3.0 / 40.0 * k1[i] + 9.0 / 40.0 * k2[i]);
+    derivatives(k, contact, tmp, k3);
+    for (i = 0; i < 3; i++) tmp[i] = y[i] + h * (44.0 / 45.0 * k1[i] - 56.0 / 15.0 * k2[i] + 32.0 / 9.0 * k3[i]);
+    derivatives(k, contact, tmp, k4);
+    for (i = 0; i < 3; i++)
+        tmp[i] = y[i] + h * (19372.0 / 6561.0 * k1[i] - 25360.0 / 2187.0 * k2[i] + 64448.0 / 6561.0 * k3[i] -
+                             212.0 / 729.0 * k4[i]);
+    derivatives(k, contact, tmp, k5);
+    for (i = 0; i < 3; i++)
+        tmp[i] = y[i] + h * (9017.0 / 3168.0 * k1[i] - 355.0 / 33.0 * k2[i] + 46732.0 / 5247.0 * k3[i] +
+                             49.0 / 176.0 * k4[i] - 5103.0 / 18656.0 * k5[i]);
+    derivatives(k, contact, tmp, k6);
+    for (i = 0; i < 3; i++)
+        y_new[i] = y[i] + h * (35.0 / 384.0 * k1[i] + 500.0 / 1113.0 * k3[i] + 125.0 / 192.0 * k4[i] -
+                               2187.0 / 6784.0 * k5[i] + 11.0 / 84.0 * k6[i]);
+    derivatives(k, contact, y_new, k7);
+    for (i = 0; i < 3; i++) {
+        const double e = h * (71.0 / 57600.0 * k1[i] - 71.0 / 16695.0 * k3[i] + 71.0 / 1920.0 * k4[i] -
+                              17253.0 / 339200.0 * k5[i] + 22.0 / 525.0 * k6[i] - 1.0 / 40.0 * k7[i]);
+        const double scale = ATOL[i] + RTOL * fmax(fabs(y[i]), fabs(y_new[i]));
+        err += (e / scale) * (e / scale);
+    }
+    err = sqrt(err / 3.0);
+    return isfinite(err) ? err : HUGE_VAL;
+}
+
+void model_initialize(ModelData *data) {
+    /* start at rest at x0 with the pressure that balances the static load: p_L(0) = (G x0 + F_ext(0)) / A_p */
+    R(x) = fmin(fmax(R(x0), 0.0), R(L));
+    R(v) = 0.0;
+    R(p_L) = (R(G) * R(x) + R(F_ext)) / R(A_p);
+}
+
+void model_calculate_outputs(ModelData *data) {
+    const Coefficients k = coefficients(data);
+    R(a) = contact_state(&k, R(x), R(v), R(p_L)) ? 0.0 : net_force(&k, R(x), R(v), R(p_L)) / k.mass;
+}
+
+int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
+    if (R(x0) > R(L)) {
+        snprintf(msg, MODEL_MSG_LEN, "x0 = %.17g is outside the stroke [0, L = %.17g]", R(x0), R(L));
+        return 1;
+    }
+    return 0;
+}
+
+int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) {
+    const Coefficients k = coefficients(data);
+    const double t_end = t + h, h_min = 1e-14 * fmax(1.0, fabs(t_end));
+    double y[3], y_new[3], k1[3], k7[3];
+    double time = t, h_sub = fmin(fmax(data->internal[S_h_sub], 1e-9), h);
+    long substeps = 0;
+    int contact, i;
+    y[0] = R(x);
+    y[1] = R(v);
+    y[2] = R(p_L);
+    contact = contact_state(&k, y[0], y[1], y[2]);
+    if (contact) y[1] = 0.0;
+    derivatives(&k, contact, y, k1);
+    while (time < t_end) {
+        const double remaining = t_end - time;
+        const double h_try = remaining <= 1.01 * h_sub ? remaining : h_sub;
+        const double err = dopri_step(&k, contact, y, k1, h_try, y_new, k7);
+        /* elementary step-size controller, exponent 1/5 for the 4th-order error estimate */
+        const double factor = err == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2)));
+        if (++substeps > MAX_SUBSTEPS) {
+            snprintf(msg, MODEL_MSG_LEN, "more than %ld integrator substeps in one step of %g s", MAX_SUBSTEPS, h);
+            return 1;
+        }
+        if (err > 1.0) {
+            h_sub = h_try * factor;
+            if (h_sub < h_min) {
+                snprintf(msg, MODEL_MSG_LEN, "integrator step size underflow (%g s) at x = %g, v = %g, p_L = %g",
+                         h_sub, y[0], y[1], y[2]);
+                return 1;
+            }
+            continue;
+        }
+        time = h_try == remaining ? t_end : time + h_try;
+        for (i = 0; i < 3; i++) y[i] = y_new[i];
+        if (h_try < remaining || factor < 1.0) h_sub = h_try * factor; /* keep the proposal across a short last step */
+        {
+            const int stopped = !contact && (y[0] < 0.0 || y[0] > k.stroke);
+            int next;
+            if (stopped) { /* inelastic end stop */
+                y[0] = y[0] < 0.0 ? 0.0 : k.stroke;
+                y[1] = 0.0;
+            }
+            next = contact_state(&k, y[0], y[1], y[2]);
+            if (stopped || next != contact || next != 0) {
+                contact = next;
+                if (contact) y[1] = 0.0;
+                derivatives(&k, contact, y, k1);
+            } else {
+                for (i = 0; i < 3; i++) k1[i] = k7[i];
+            }
+        }
+    }
+    if (!(isfinite(y[0]) && isfinite(y[1]) && isfinite(y[2]))) {
+        snprintf(msg, MODEL_MSG_LEN, "non-finite state x = %g, v = %g, p_L = %g", y[0], y[1], y[2]);
+        return 1;
+    }
+    R(x) = y[0];
+    R(v) = y[1];
+    R(p_L) = y[2];
+    data->internal[S_h_sub] = h_sub;
+    return 0;
+}
