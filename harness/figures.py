@@ -1,0 +1,72 @@
+"""matplotlib figures in the paper's layout (Figs. 3-6): position vs reference, control voltage and differential
+pressure against time, SMC and FSMC side by side; and the envelope of a robustness sweep."""
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .sweep import SweepResult  # noqa: E402
+
+
+def _save(fig: plt.Figure, path: Path) -> None:
+    """Save a PNG atomically (temporary file, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(handle, "wb") as stream:
+        stream.write(buffer.getvalue())
+    os.replace(tmp, path)
+
+
+def paper_layout(frames: dict[str, pd.DataFrame], title: str, path: Path) -> None:
+    """Three rows (x and x_ref [m], u [V], p_L [MPa]) by one column per controller (e.g. SMC, FSMC)."""
+    fig, axes = plt.subplots(3, len(frames), figsize=(5.2 * len(frames), 7.5), sharex=True, squeeze=False)
+    for col, (label, frame) in enumerate(frames.items()):
+        t = frame["time"]
+        axes[0, col].plot(t, frame["x_ref"], "k--", lw=1, label="reference")
+        axes[0, col].plot(t, frame["x"], "C0", lw=1.2, label="piston position")
+        axes[0, col].set_title(label)
+        axes[1, col].plot(t, frame["u"], "C1", lw=0.8)
+        axes[2, col].plot(t, frame["p_L"] / 1e6, "C2", lw=0.8)
+        axes[2, col].set_xlabel("time [s]")
+        for ax in axes[:, col]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("position [m]")
+    axes[1, 0].set_ylabel("control voltage [V]")
+    axes[2, 0].set_ylabel("differential pressure [MPa]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def sweep_envelope(results: list[SweepResult], title: str, path: Path) -> None:
+    """Min/max envelope of x (top) and u (bottom) over the sweep's runs, with the nominal run, per controller."""
+    fig, axes = plt.subplots(2, len(results), figsize=(5.2 * len(results), 5.5), sharex=True, squeeze=False)
+    for col, res in enumerate(results):
+        env = res.envelope
+        axes[0, col].fill_between(env["time"], env["x_min"], env["x_max"], color="C0", alpha=0.3,
+                                  label=f"{len(res.runs)} runs, min-max")
+        axes[0, col].plot(env["time"], env["x_nominal"], "C0", lw=1, label="nominal plant")
+        axes[0, col].plot(env["time"], env["x_ref"], "k--", lw=1, label="reference")
+        axes[0, col].set_title(res.controller.upper())
+        axes[1, col].fill_between(env["time"], env["u_min"], env["u_max"], color="C1", alpha=0.4)
+        axes[1, col].set_xlabel("time [s]")
+        for ax in axes[:, col]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("position [m]")
+    axes[1, 0].set_ylabel("control voltage [V]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,121 @@
+"""Loading one FMU with fmpy and talking to it by variable name.
+
+A thin layer over fmpy's read_model_description / extract / FMU2Slave: it records the FMU's log messages, turns
+failed FMI calls into FmuCallError carrying those messages, sets start values by name with type and range
+checks done by the FMU itself, and hands the master loop the raw ctypes entry points it needs.
+"""
+from __future__ import annotations
+
+import ctypes
+import shutil
+from collections.abc import Mapping
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+import fmpy
+
+from .errors import FmuCallError, InputError
+
+STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: FMI status codes at or above this value are failures (fmi2Discard, fmi2Error, fmi2Fatal).
+FIRST_FAILING_STATUS = 2
+
+
+class Fmu:
+    """One instantiated FMI 2.0 Co-Simulation FMU, addressed by variable name."""
+
+    def __init__(self, path: Path, instance_name: str) -> None:
+        if not Path(path).is_file():
+            raise InputError(f"FMU not found: {path} (run `python build_fmu.py`)")
+        self.path = Path(path)
+        self.model_description = read_model_description(str(path))
+        self.identifier = self.model_description.coSimulation.modelIdentifier
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self.messages: list[str] = []
+        self._unzip_dir = extract(str(path))
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        self.slave = FMU2Slave(guid=self.model_description.guid, unzipDirectory=self._unzip_dir,
+                               modelIdentifier=self.identifier, instanceName=instance_name)
+        self.call("instantiate", callbacks=self._callbacks)
+
+    def _log(self, env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        self.messages.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+
+    def call(self, method: str, *args: object, **kwargs: object) -> object:
+        """Call an FMU2Slave method; on failure raise FmuCallError with the FMU's recent log lines."""
+        try:
+            return getattr(self.slave, method)(*args, **kwargs)
+        except FMICallException as exc:
+            raise self.error(str(exc)) from None
+        except Exception as exc:  # fmpy raises plain Exception for a failed instantiate
+            raise self.error(f"{method} failed: {exc}") from None
+
+    def error(self, what: str) -> FmuCallError:
+        """An FmuCallError for this FMU, carrying the last log lines."""
+        log = "\n  ".join(self.messages[-5:]) or "(the FMU logged nothing)"
+        return FmuCallError(f"{self.path.name}: {what}\n  {log}")
+
+    def vr(self, name: str) -> int:
+        """The value reference of a variable, or InputError naming the unknown variable."""
+        if name not in self.variables:
+            known = ", ".join(sorted(self.variables))
+            raise InputError(f"unknown variable '{name}' of {self.path.name}; known variables: {known}")
+        return self.variables[name].valueReference
+
+    def set_values(self, values: Mapping[str, float | int]) -> None:
+        """Set variables by name (Real or Integer as declared); the FMU checks causality, ranges and finiteness."""
+        for name, value in values.items():
+            var = self.variables.get(name)
+            self.vr(name)
+            try:
+                if var.type == "Integer":
+                    if float(value) != int(value):
+                        raise ValueError("not an integer")
+                    self.slave.setInteger([var.valueReference], [int(value)])
+                else:
+                    self.slave.setReal([var.valueReference], [float(value)])
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"{self.path.name}: {name} = {value!r} is not a valid {var.type}: {exc}") from None
+            except FMICallException:
+                raise InputError(f"{self.path.name} rejected {name} = {value!r}: "
+                                 f"{self.messages[-1] if self.messages else 'no message'}") from None
+
+    def start_value(self, name: str) -> float:
+        """The start value declared in the model description."""
+        self.vr(name)
+        return float(self.variables[name].start)
+
+    def initialize(self, start_values: Mapping[str, float | int], start_time: float = 0.0) -> None:
+        """Reset-free start of a run: set start values, then enter and exit initialization mode."""
+        self.set_values(start_values)
+        self.call("setupExperiment", startTime=start_time)
+        self.call("enterInitializationMode")
+        self.call("exitInitializationMode")
+
+    def reset(self) -> None:
+        """fmi2Reset: back to the instantiated state with the default start values."""
+        self.messages.clear()
+        self.call("reset")
+
+    def raw(self, function: str) -> ctypes._CFuncPtr:
+        """The raw ctypes entry point (argument types set by fmpy), for the master loop's hot path."""
+        return self.slave._functions[function]
+
+    @property
+    def component(self) -> ctypes.c_void_p:
+        """The fmi2Component handle."""
+        return self.slave.component
+
+    def close(self) -> None:
+        """Free the instance and delete the extracted files."""
+        try:
+            self.slave.freeInstance()
+        finally:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)

@@ -1,0 +1,151 @@
+"""The co-simulation master: the controller FMU and the plant FMU in a sampled-data closed loop.
+
+At each communication point t_k = k*h (h = plant step, k = 0..N):
+  1. read the plant outputs x, v, a, p_L;
+  2. if k is a controller sample (k % ratio == 0): set the controller inputs (x_ref, v_ref, a_ref at t_k and the
+     measured x, v, a), read u, u_eq, u_sw, u_fuzzy, s, and step the controller by ratio*h (u is then held);
+  3. set the plant inputs u (held) and F_ext(t_k);
+  4. record every signal at t_k;
+  5. step the plant by h (for k < N).
+"""
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .errors import FmuCallError, InputError
+from .fmu import FIRST_FAILING_STATUS, Fmu
+from .scenarios import Scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+DIST = ROOT / "dist"
+#: Controller choice -> fuzzy_mode of fsmc.fmu: plain SMC (13)+(35), or FSMC with the tanh law (36).
+CONTROLLERS = {"smc": 0, "fsmc": 1}
+PLANT_OUT = ("x", "v", "a", "p_L")
+CONTROLLER_IN = ("x_ref", "v_ref", "a_ref", "x", "v", "a")
+CONTROLLER_OUT = ("u", "u_eq", "u_sw", "u_fuzzy", "s")
+COLUMNS = ("time", "x_ref", "v_ref", "a_ref", "F_ext", *PLANT_OUT, *CONTROLLER_OUT)
+UNITS = {"time": "s", "x_ref": "m", "v_ref": "m/s", "a_ref": "m/s2", "F_ext": "N", "x": "m", "v": "m/s",
+         "a": "m/s2", "p_L": "Pa", "u": "V", "u_eq": "V", "u_sw": "V", "u_fuzzy": "V", "s": "m/s2"}
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run: the recorded signals and what produced them."""
+
+    frame: pd.DataFrame
+    scenario: str
+    controller: str
+    plant_params: dict = field(default_factory=dict)
+    controller_params: dict = field(default_factory=dict)
+    complete: bool = True
+    error: str | None = None
+
+
+def _array(ctype: type, values: tuple) -> ctypes.Array:
+    return (ctype * len(values))(*values)
+
+
+class ClosedLoop:
+    """The two FMUs, loaded once and reset between runs."""
+
+    def __init__(self, dist: Path = DIST) -> None:
+        self.plant = Fmu(dist / "hydraulic_axis.fmu", "plant")
+        try:
+            self.controller = Fmu(dist / "fsmc.fmu", "controller")
+        except BaseException:
+            self.plant.close()
+            raise
+        self._used = False
+
+    def close(self) -> None:
+        """Free both instances."""
+        self.plant.close()
+        self.controller.close()
+
+    def __enter__(self) -> "ClosedLoop":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def run(self, scenario: Scenario, controller: str = "fsmc", plant_params: Mapping[str, float] | None = None,
+            controller_params: Mapping[str, float] | None = None) -> RunResult:
+        """Run one scenario. Bad parameters raise InputError; an FMI failure mid-run returns the rows recorded so far
+        with complete=False and the error."""
+        if controller not in CONTROLLERS:
+            raise InputError(f"unknown controller '{controller}'; choose one of {', '.join(CONTROLLERS)}")
+        plant_params = dict(plant_params or {})
+        controller_params = dict(controller_params or {})
+        if self._used:
+            self.plant.reset()
+            self.controller.reset()
+        self._used = True
+        times = scenario.times()
+        x_ref, v_ref, a_ref = scenario.reference_signals(times)
+        f_ext = scenario.load_signal(times, x_ref)
+        self.plant.initialize({**scenario.plant, **plant_params, "F_ext": f_ext[0]})
+        self.controller.initialize({"fuzzy_mode": CONTROLLERS[controller], **scenario.controller,
+                                    **controller_params})
+        plant_rows = np.full((len(times), len(PLANT_OUT)), np.nan)
+        controller_rows = np.full((len(times), len(CONTROLLER_OUT)), np.nan)
+        recorded, error = self._loop(scenario, times, np.column_stack([x_ref, v_ref, a_ref]), f_ext,
+                                     plant_rows, controller_rows)
+        data = {"time": times, "x_ref": x_ref, "v_ref": v_ref, "a_ref": a_ref, "F_ext": f_ext}
+        data.update({name: plant_rows[:, i] for i, name in enumerate(PLANT_OUT)})
+        data.update({name: controller_rows[:, i] for i, name in enumerate(CONTROLLER_OUT)})
+        frame = pd.DataFrame(data).iloc[:recorded].reset_index(drop=True)
+        frame.attrs["units"] = dict(UNITS)
+        return RunResult(frame=frame, scenario=scenario.name, controller=controller, plant_params=plant_params,
+                         controller_params=controller_params, complete=error is None, error=error)
+
+    def _loop(self, scenario: Scenario, times: np.ndarray, reference: np.ndarray, f_ext: np.ndarray,
+              plant_rows: np.ndarray, controller_rows: np.ndarray) -> tuple[int, str | None]:
+        """The master loop; returns the number of recorded rows and an error message (None if it completed)."""
+        plant, ctrl = self.plant, self.controller
+        p, c = plant.component, ctrl.component
+        get_real_p, set_real_p, step_p = plant.raw("fmi2GetReal"), plant.raw("fmi2SetReal"), plant.raw("fmi2DoStep")
+        get_real_c, set_real_c, step_c = ctrl.raw("fmi2GetReal"), ctrl.raw("fmi2SetReal"), ctrl.raw("fmi2DoStep")
+        vr_p_out = _array(ctypes.c_uint, tuple(plant.vr(n) for n in PLANT_OUT))
+        vr_p_in = _array(ctypes.c_uint, (plant.vr("u"), plant.vr("F_ext")))
+        vr_c_in = _array(ctypes.c_uint, tuple(ctrl.vr(n) for n in CONTROLLER_IN))
+        vr_c_out = _array(ctypes.c_uint, tuple(ctrl.vr(n) for n in CONTROLLER_OUT))
+        p_out, p_in = (ctypes.c_double * 4)(), (ctypes.c_double * 2)()
+        c_in, c_out = (ctypes.c_double * 6)(), (ctypes.c_double * 5)()
+        p_out_view, c_out_view = np.ctypeslib.as_array(p_out), np.ctypeslib.as_array(c_out)
+        h, ratio, last = scenario.plant_step, scenario.ratio, len(times) - 1
+        h_controller = h * ratio
+        for k in range(len(times)):
+            t = float(times[k])
+            if get_real_p(p, vr_p_out, 4, p_out) >= FIRST_FAILING_STATUS:
+                return k, str(plant.error(f"fmi2GetReal failed at t = {t}"))
+            if k % ratio == 0:
+                c_in[0], c_in[1], c_in[2] = reference[k]
+                c_in[3], c_in[4], c_in[5] = p_out[0], p_out[1], p_out[2]
+                if (set_real_c(c, vr_c_in, 6, c_in) >= FIRST_FAILING_STATUS
+                        or get_real_c(c, vr_c_out, 5, c_out) >= FIRST_FAILING_STATUS
+                        or (k < last and step_c(c, t, h_controller, 1) >= FIRST_FAILING_STATUS)):
+                    return k, str(ctrl.error(f"controller failed at t = {t}"))
+            p_in[0], p_in[1] = c_out[0], f_ext[k]
+            if set_real_p(p, vr_p_in, 2, p_in) >= FIRST_FAILING_STATUS:
+                return k, str(plant.error(f"fmi2SetReal failed at t = {t}"))
+            plant_rows[k] = p_out_view
+            controller_rows[k] = c_out_view
+            if k < last and step_p(p, t, h, 1) >= FIRST_FAILING_STATUS:
+                return k + 1, str(plant.error(f"fmi2DoStep failed at t = {t}"))
+        return len(times), None
+
+
+def run_scenario(scenario: Scenario, controller: str = "fsmc", plant_params: Mapping[str, float] | None = None,
+                 controller_params: Mapping[str, float] | None = None, dist: Path = DIST) -> RunResult:
+    """Load both FMUs, run one scenario, free them."""
+    with ClosedLoop(dist) as loop:
+        return loop.run(scenario, controller, plant_params, controller_params)
+
+
+__all__ = ["ClosedLoop", "RunResult", "run_scenario", "COLUMNS", "UNITS", "CONTROLLERS", "FmuCallError"]

@@ -1,0 +1,96 @@
+"""Robustness sweeps: plant parameters drawn around nominal, runs spread over the available cores."""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from .master import DIST, ClosedLoop
+from .metrics import compute_metrics
+from .scenarios import Scenario, Sweep
+from .errors import InputError
+from .fmu import Fmu
+
+_worker_loop: ClosedLoop | None = None
+
+
+@dataclass
+class SweepResult:
+    """Per-run metrics and parameters, and the min/max envelope of x and u over all runs."""
+
+    scenario: str
+    controller: str
+    runs: pd.DataFrame          # one row per run: run, each drawn parameter, each metric, complete
+    envelope: pd.DataFrame      # time, x_min, x_max, u_min, u_max, x_nominal, x_ref
+    nominal: dict
+
+
+def draw_parameters(sweep: Sweep, nominal: dict[str, float], runs: int, seed: int) -> list[dict[str, float]]:
+    """Run i's plant parameters: nominal[p] * U(1 - variation, 1 + variation), independently per parameter,
+    drawn from numpy's default_rng(seed) in run order."""
+    rng = np.random.default_rng(seed)
+    factors = rng.uniform(1.0 - sweep.variation, 1.0 + sweep.variation, size=(runs, len(sweep.parameters)))
+    return [{p: nominal[p] * float(f) for p, f in zip(sweep.parameters, row)} for row in factors]
+
+
+def nominal_parameters(names: tuple[str, ...], dist: Path = DIST) -> dict[str, float]:
+    """Start values of the named plant parameters, from the plant FMU's model description."""
+    plant = Fmu(dist / "hydraulic_axis.fmu", "nominal")
+    try:
+        return {name: plant.start_value(name) for name in names}
+    finally:
+        plant.close()
+
+
+def _init_worker(dist: Path) -> None:
+    global _worker_loop  # one ClosedLoop per worker process, reused for all its runs
+    _worker_loop = ClosedLoop(dist)
+
+
+def _run_one(args: tuple[Scenario, str, dict, dict]) -> tuple[dict, np.ndarray, np.ndarray, bool]:
+    scenario, controller, params, controller_params = args
+    result = _worker_loop.run(scenario, controller, plant_params=params, controller_params=controller_params)
+    n = len(scenario.times())
+    x = np.full(n, np.nan)
+    u = np.full(n, np.nan)
+    x[:len(result.frame)] = result.frame["x"].to_numpy()
+    u[:len(result.frame)] = result.frame["u"].to_numpy()
+    metrics = compute_metrics(result.frame) if result.complete else {}
+    return metrics, x, u, result.complete
+
+
+def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed: int | None = None,
+              jobs: int | None = None, dist: Path = DIST, progress: bool = True,
+              controller_params: dict | None = None) -> SweepResult:
+    """Run the scenario's sweep (runs/seed override the file's) for one controller, in parallel; run 0 of the
+    envelope is the nominal plant."""
+    if scenario.sweep is None:
+        raise InputError(f"{scenario.path}: no [sweep] table")
+    sweep = scenario.sweep
+    runs = sweep.runs if runs is None else runs
+    seed = sweep.seed if seed is None else seed
+    nominal = nominal_parameters(sweep.parameters, dist)
+    draws = draw_parameters(sweep, nominal, runs, seed)
+    jobs = jobs or os.cpu_count() or 1
+    cp = dict(controller_params or {})
+    tasks = [(scenario, controller, {}, cp)] + [(scenario, controller, d, cp) for d in draws]
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(dist,)) as pool:
+        outcomes = list(tqdm(pool.map(_run_one, tasks, chunksize=max(1, len(tasks) // (4 * jobs))),
+                             total=len(tasks), desc=f"sweep {scenario.name} {controller}", disable=not progress,
+                             leave=False))
+    times = scenario.times()
+    x_ref, _, _ = scenario.reference_signals(times)
+    nominal_x = outcomes[0][1]
+    xs = np.array([o[1] for o in outcomes[1:]])
+    us = np.array([o[2] for o in outcomes[1:]])
+    rows = [{"run": i, **draws[i], **outcomes[i + 1][0], "complete": outcomes[i + 1][3]} for i in range(runs)]
+    envelope = pd.DataFrame({"time": times, "x_ref": x_ref, "x_nominal": nominal_x,
+                             "x_min": np.nanmin(xs, axis=0), "x_max": np.nanmax(xs, axis=0),
+                             "u_min": np.nanmin(us, axis=0), "u_max": np.nanmax(us, axis=0)})
+    return SweepResult(scenario=scenario.name, controller=controller, runs=pd.DataFrame(rows), envelope=envelope,
+                       nominal=nominal)
