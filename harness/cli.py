@@ -87,6 +87,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return validate(args.out, runs=args.runs, jobs=args.jobs)
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    ensure_fmus()
+    run_bench(args.json, repeats=args.repeats, with_validate=not args.no_validate)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m harness", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -111,6 +119,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=None)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("bench", help="benchmarks of the FMUs and the harness (prints a table)")
+    p.add_argument("--json", type=Path, default=None, help="also write the medians as JSON")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--no-validate", action="store_true", help="skip timing the validate suite")
+    p.set_defaults(func=cmd_bench)
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=cmd_list)
     return parser

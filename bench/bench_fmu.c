@@ -1,0 +1,120 @@
+/* Micro-benchmark of the two FMUs through the FMI 2.0 C API, loaded with dlopen.
+ *
+ *   bench_fmu CONTROLLER_SO CONTROLLER_GUID PLANT_SO PLANT_GUID
+ *
+ * Prints one JSON object: controller_ns_per_update (fmi2SetReal of the six inputs + fmi2GetReal of u +
+ * fmi2DoStep, per update) and plant_us_per_step (fmi2SetReal of u + fmi2DoStep at h = 1 ms + fmi2GetReal of the
+ * four outputs, per step, with u alternating +-0.16 V every step: the chattering worst case of the closed loop).
+ * Each figure is the median of REPEATS timed repetitions; min and max are printed too.
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi2Functions.h"
+
+#define REPEATS 7
+
+typedef struct {
+    void *lib;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *free_instance;
+    fmi2SetupExperimentTYPE *setup;
+    fmi2EnterInitializationModeTYPE *enter_init;
+    fmi2ExitInitializationModeTYPE *exit_init;
+    fmi2SetRealTYPE *set_real;
+    fmi2GetRealTYPE *get_real;
+    fmi2DoStepTYPE *do_step;
+} Api;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    (void)env; (void)category;
+    fprintf(stderr, "[%s %d] %s\n", name, (int)status, message);
+}
+
+static int load(const char *path, Api *api) {
+    api->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (api->lib == NULL) { fprintf(stderr, "dlopen %s: %s\n", path, dlerror()); return 1; }
+#define SYM(field, name) *(void **)(&api->field) = dlsym(api->lib, name); if (api->field == NULL) return 1
+    SYM(instantiate, "fmi2Instantiate"); SYM(free_instance, "fmi2FreeInstance"); SYM(setup, "fmi2SetupExperiment");
+    SYM(enter_init, "fmi2EnterInitializationMode"); SYM(exit_init, "fmi2ExitInitializationMode");
+    SYM(set_real, "fmi2SetReal"); SYM(get_real, "fmi2GetReal"); SYM(do_step, "fmi2DoStep");
+#undef SYM
+    return 0;
+}
+
+static fmi2Component start(const Api *api, const char *guid, const fmi2CallbackFunctions *cb) {
+    fmi2Component c = api->instantiate("bench", fmi2CoSimulation, guid, NULL, cb, fmi2False, fmi2False);
+    if (c == NULL || api->setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) != fmi2OK ||
+        api->enter_init(c) != fmi2OK || api->exit_init(c) != fmi2OK) {
+        fprintf(stderr, "could not initialize %s\n", guid);
+        exit(1);
+    }
+    return c;
+}
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static void summary(const char *key, double *samples) {
+    qsort(samples, REPEATS, sizeof samples[0], cmp);
+    printf("  \"%s\": {\"median\": %.6g, \"min\": %.6g, \"max\": %.6g}", key, samples[REPEATS / 2], samples[0],
+           samples[REPEATS - 1]);
+}
+
+int main(int argc, char **argv) {
+    Api ctrl, plant;
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    const fmi2ValueReference c_in[6] = {1, 2, 3, 4, 5, 6}, c_u = 10, p_u = 1, p_out[4] = {10, 11, 12, 13};
+    double ctrl_ns[REPEATS], plant_us[REPEATS], sink = 0.0;
+    const long n_updates = 1000000, n_steps = 20000;
+    int r;
+    if (argc != 5) { fprintf(stderr, "usage: %s CONTROLLER_SO GUID PLANT_SO GUID\n", argv[0]); return 2; }
+    if (load(argv[1], &ctrl) || load(argv[3], &plant)) return 1;
+    for (r = 0; r < REPEATS; r++) {
+        fmi2Component c = start(&ctrl, argv[2], &cb);
+        double in[6] = {0.07, 0.0, 0.0, 0.144, 0.0, 0.0}, u = 0.0, t0;
+        long k;
+        t0 = now();
+        for (k = 0; k < n_updates; k++) {
+            in[3] = 0.144 - 1e-9 * (double)(k & 1023);
+            if (ctrl.set_real(c, c_in, 6, in) != fmi2OK || ctrl.get_real(c, &c_u, 1, &u) != fmi2OK ||
+                ctrl.do_step(c, 1e-3 * (double)k, 1e-3, fmi2True) != fmi2OK) return 1;
+            sink += u;
+        }
+        ctrl_ns[r] = (now() - t0) / (double)n_updates * 1e9;
+        ctrl.free_instance(c);
+    }
+    for (r = 0; r < REPEATS; r++) {
+        fmi2Component p = start(&plant, argv[4], &cb);
+        double out[4], t0;
+        long k;
+        t0 = now();
+        for (k = 0; k < n_steps; k++) {
+            const double u = (k & 1) ? 0.16 : -0.16;
+            if (plant.set_real(p, &p_u, 1, &u) != fmi2OK || plant.do_step(p, 1e-3 * (double)k, 1e-3, fmi2True) != fmi2OK ||
+                plant.get_real(p, p_out, 4, out) != fmi2OK) return 1;
+            sink += out[0];
+        }
+        plant_us[r] = (now() - t0) / (double)n_steps * 1e6;
+        plant.free_instance(p);
+    }
+    printf("{\n");
+    summary("controller_ns_per_update", ctrl_ns);
+    printf(",\n");
+    summary("plant_us_per_step", plant_us);
+    printf(",\n  \"checksum\": %.17g\n}\n", sink);
+    return 0;
+}

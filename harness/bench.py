@@ -1,0 +1,161 @@
+"""`python -m harness bench`: how fast the FMUs and the harness are, measured side by side in one run.
+
+Figures (each the median of several repetitions, with min and max):
+  controller_ns_per_update       C API: fmi2SetReal(6 inputs) + fmi2GetReal(u) + fmi2DoStep of fsmc, per update
+  plant_us_per_step              C API: fmi2SetReal(u) + fmi2DoStep(1 ms) + fmi2GetReal(4 outputs), u alternating
+                                 +-0.16 V every step (the chattering worst case of the paper's 1 ms loop)
+  closed_loop_us_per_step        the harness's master loop, both FMUs, 1 ms, 10 s (10,000 steps), literal FSMC
+  simulate_fmu_plant_us_per_step fmpy.simulate_fmu driving the plant alone, 1 ms, 10 s, with the closed loop's u
+                                 as a tabulated input
+  simulate_ssp_us_per_step       fmpy.ssp.simulate_ssp of dist/excavator_axis.ssp, 1 ms, 10 s
+  validate_suite_s               wall time of `python -m harness validate` (one run)
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import HarnessError
+from .master import DIST, ROOT, ClosedLoop
+from .scenarios import load_scenario
+
+JSON_KEYS = ("closed_loop_us_per_step", "simulate_fmu_plant_us_per_step", "simulate_ssp_us_per_step",
+             "controller_ns_per_update", "plant_us_per_step", "validate_suite_s")
+BENCH_SOURCE = ROOT / "bench" / "bench_fmu.c"
+DURATION = 10.0
+STEP = 1e-3
+
+
+def machine() -> str:
+    """CPU model, core count and Python version of this machine."""
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python {platform.python_version()}"
+
+
+def _stats(samples: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples), "n": len(samples)}
+
+
+def c_benchmarks(work: Path) -> dict[str, dict[str, float]]:
+    """Compile bench/bench_fmu.c and run it on the shared libraries inside dist/*.fmu."""
+    libs = {}
+    for ident in ("fsmc", "hydraulic_axis"):
+        with zipfile.ZipFile(DIST / f"{ident}.fmu") as fmu:
+            libs[ident] = work / f"{ident}.so"
+            libs[ident].write_bytes(fmu.read(f"binaries/linux64/{ident}.so"))
+            text = fmu.read("modelDescription.xml").decode()
+            libs[ident + "_guid"] = text.split('guid="', 1)[1].split('"', 1)[0]
+    exe = work / "bench_fmu"
+    cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", f"-I{ROOT / 'fmu_src' / 'include'}",
+           str(BENCH_SOURCE), "-o", str(exe), "-ldl"]
+    build = subprocess.run(cmd, capture_output=True, text=True)
+    if build.returncode != 0:
+        raise HarnessError(f"compiling {BENCH_SOURCE.name} failed:\n{build.stderr}")
+    run = subprocess.run([str(exe), str(libs["fsmc"]), libs["fsmc_guid"], str(libs["hydraulic_axis"]),
+                          libs["hydraulic_axis_guid"]], capture_output=True, text=True)
+    if run.returncode != 0:
+        raise HarnessError(f"bench_fmu failed:\n{run.stderr}")
+    data = json.loads(run.stdout)
+    return {k: {"median": v["median"], "min": v["min"], "max": v["max"], "n": 7}
+            for k, v in data.items() if isinstance(v, dict)}
+
+
+def closed_loop(repeats: int) -> tuple[dict[str, float], np.ndarray]:
+    """Per-step cost of the harness loop; also returns the u trace of the last run."""
+    scenario = dataclasses.replace(load_scenario("free_motion"), duration=DURATION)
+    samples, u = [], np.zeros(0)
+    with ClosedLoop() as loop:
+        loop.run(scenario, "fsmc")  # warm-up
+        for _ in range(repeats):
+            start = time.perf_counter()
+            result = loop.run(scenario, "fsmc")
+            samples.append((time.perf_counter() - start) / scenario.n_steps * 1e6)
+            u = result.frame["u"].to_numpy()
+    return _stats(samples), u
+
+
+def simulate_fmu_plant(u: np.ndarray, repeats: int) -> dict[str, float]:
+    """Per-step cost of fmpy.simulate_fmu on the plant alone with u tabulated (held per step)."""
+    from fmpy import simulate_fmu
+
+    times = np.arange(len(u)) * STEP
+    signal = np.zeros(len(u), dtype=[("time", np.float64), ("u", np.float64), ("F_ext", np.float64)])
+    signal["time"], signal["u"] = times, u
+    samples = []
+    for _ in range(repeats + 1):
+        start = time.perf_counter()
+        simulate_fmu(str(DIST / "hydraulic_axis.fmu"), stop_time=DURATION, step_size=STEP, output_interval=STEP,
+                     input=signal, fmi_type="CoSimulation")
+        samples.append((time.perf_counter() - start) / round(DURATION / STEP) * 1e6)
+    return _stats(samples[1:])
+
+
+def simulate_ssp(repeats: int) -> dict[str, float] | None:
+    """Per-step cost of fmpy.ssp.simulate_ssp on dist/excavator_axis.ssp, or None if it does not exist."""
+    ssp = DIST / "excavator_axis.ssp"
+    if not ssp.is_file():
+        return None
+    from fmpy.ssp.simulation import simulate_ssp as run_ssp
+
+    samples = []
+    for _ in range(repeats + 1):
+        start = time.perf_counter()
+        run_ssp(str(ssp), stop_time=DURATION, step_size=STEP)
+        samples.append((time.perf_counter() - start) / round(DURATION / STEP) * 1e6)
+    return _stats(samples[1:])
+
+
+def validate_suite() -> dict[str, float]:
+    """Wall time of one `python -m harness validate` into a temporary folder."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "harness", "validate", "--out", str(Path(tmp) / "out")],
+                              cwd=ROOT, capture_output=True, text=True)
+        elapsed = time.perf_counter() - start
+    if proc.returncode not in (0, 1):
+        raise HarnessError(f"validate failed to run:\n{proc.stderr[-2000:]}")
+    return {"median": elapsed, "min": elapsed, "max": elapsed, "n": 1}
+
+
+def run_bench(json_path: Path | None = None, repeats: int = 5, with_validate: bool = True) -> dict:
+    """Run every benchmark, print the table, and write the medians as JSON with the keys JSON_KEYS."""
+    results: dict[str, dict[str, float] | None] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        results.update(c_benchmarks(Path(tmp)))
+    results["closed_loop_us_per_step"], u = closed_loop(repeats)
+    results["simulate_fmu_plant_us_per_step"] = simulate_fmu_plant(u, repeats)
+    results["simulate_ssp_us_per_step"] = simulate_ssp(repeats)
+    results["validate_suite_s"] = validate_suite() if with_validate else None
+    loop = results["closed_loop_us_per_step"]["median"]
+    print(f"machine: {machine()}")
+    print(f"{'benchmark':34s} {'median':>10s} {'min':>10s} {'max':>10s}  {'vs harness loop':>15s}")
+    for key in JSON_KEYS:
+        stat = results.get(key)
+        if stat is None:
+            print(f"{key:34s} {'n/a':>10s}")
+            continue
+        ratio = f"{stat['median'] / loop:15.2f}" if key.startswith("simulate_") else ""
+        print(f"{key:34s} {stat['median']:10.4g} {stat['min']:10.4g} {stat['max']:10.4g}  {ratio}")
+    medians = {k: (None if results.get(k) is None else results[k]["median"]) for k in JSON_KEYS}
+    if json_path is not None:
+        from .results import write_json
+        write_json(json_path, {**medians, "machine": machine(), "details": results})
+    return medians
