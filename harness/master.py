@@ -1,12 +1,13 @@
 """The co-simulation master: the controller FMU and the plant FMU in a sampled-data closed loop.
 
 At each communication point t_k = k*h (h = plant step, k = 0..N):
-  1. read the plant outputs x, v, a, p_L;
-  2. if k is a controller sample (k % ratio == 0): set the controller inputs (x_ref, v_ref, a_ref at t_k and the
+  1. set the plant's F_ext(t_k) (an exogenous signal known at t_k; the plant's output a feeds it through);
+  2. read the plant outputs x, v, a, p_L;
+  3. if k is a controller sample (k % ratio == 0): set the controller inputs (x_ref, v_ref, a_ref at t_k and the
      measured x, v, a), read u, u_eq, u_sw, u_fuzzy, s, and step the controller by ratio*h (u is then held);
-  3. set the plant inputs u (held) and F_ext(t_k);
-  4. record every signal at t_k;
-  5. step the plant by h (for k < N).
+  4. set the plant's u (held);
+  5. record every signal at t_k;
+  6. step the plant by h (for k < N).
 """
 from __future__ import annotations
 
@@ -112,16 +113,19 @@ class ClosedLoop:
         get_real_p, set_real_p, step_p = plant.raw("fmi2GetReal"), plant.raw("fmi2SetReal"), plant.raw("fmi2DoStep")
         get_real_c, set_real_c, step_c = ctrl.raw("fmi2GetReal"), ctrl.raw("fmi2SetReal"), ctrl.raw("fmi2DoStep")
         vr_p_out = _array(ctypes.c_uint, tuple(plant.vr(n) for n in PLANT_OUT))
-        vr_p_in = _array(ctypes.c_uint, (plant.vr("u"), plant.vr("F_ext")))
+        vr_p_u, vr_p_f = _array(ctypes.c_uint, (plant.vr("u"),)), _array(ctypes.c_uint, (plant.vr("F_ext"),))
         vr_c_in = _array(ctypes.c_uint, tuple(ctrl.vr(n) for n in CONTROLLER_IN))
         vr_c_out = _array(ctypes.c_uint, tuple(ctrl.vr(n) for n in CONTROLLER_OUT))
-        p_out, p_in = (ctypes.c_double * 4)(), (ctypes.c_double * 2)()
+        p_out, p_u, p_f = (ctypes.c_double * 4)(), (ctypes.c_double * 1)(), (ctypes.c_double * 1)()
         c_in, c_out = (ctypes.c_double * 6)(), (ctypes.c_double * 5)()
         p_out_view, c_out_view = np.ctypeslib.as_array(p_out), np.ctypeslib.as_array(c_out)
         h, ratio, last = scenario.plant_step, scenario.ratio, len(times) - 1
         h_controller = h * ratio
         for k in range(len(times)):
             t = float(times[k])
+            p_f[0] = f_ext[k]
+            if set_real_p(p, vr_p_f, 1, p_f) >= FIRST_FAILING_STATUS:
+                return k, str(plant.error(f"fmi2SetReal(F_ext) failed at t = {t}"))
             if get_real_p(p, vr_p_out, 4, p_out) >= FIRST_FAILING_STATUS:
                 return k, str(plant.error(f"fmi2GetReal failed at t = {t}"))
             if k % ratio == 0:
@@ -131,9 +135,9 @@ class ClosedLoop:
                         or get_real_c(c, vr_c_out, 5, c_out) >= FIRST_FAILING_STATUS
                         or (k < last and step_c(c, t, h_controller, 1) >= FIRST_FAILING_STATUS)):
                     return k, str(ctrl.error(f"controller failed at t = {t}"))
-            p_in[0], p_in[1] = c_out[0], f_ext[k]
-            if set_real_p(p, vr_p_in, 2, p_in) >= FIRST_FAILING_STATUS:
-                return k, str(plant.error(f"fmi2SetReal failed at t = {t}"))
+            p_u[0] = c_out[0]
+            if set_real_p(p, vr_p_u, 1, p_u) >= FIRST_FAILING_STATUS:
+                return k, str(plant.error(f"fmi2SetReal(u) failed at t = {t}"))
             plant_rows[k] = p_out_view
             controller_rows[k] = c_out_view
             if k < last and step_p(p, t, h, 1) >= FIRST_FAILING_STATUS:

@@ -97,10 +97,11 @@ def test_loop_order_and_values_every_step() -> None:
     assert error is None and recorded == 5
     np.testing.assert_array_equal(plant_rows[:, 0], [1.0, 0.5, 0.25, 0.125, 0.0625])
     np.testing.assert_array_equal(ctrl_rows[:, 0], [-1.0, -0.5, -0.25, -0.125, -0.0625])
-    np.testing.assert_array_equal(plant_rows[:, 3], [0.0, 0.0, 10.0, 20.0, 30.0])  # p_L = F_ext of the previous step
-    # one communication point: plant get, controller set, controller get, controller step, plant set, plant step
-    kinds = [entry[0] for entry in loop.plant.log[:3]]
-    assert kinds == ["get", "set", "step"]
+    np.testing.assert_array_equal(plant_rows[:, 3], [0.0, 10.0, 20.0, 30.0, 40.0])  # p_L = F_ext(t_k), set first
+    # one communication point: plant set F_ext, plant get, controller set/get/step, plant set u, plant step
+    kinds = [entry[0] for entry in loop.plant.log[:4]]
+    assert kinds == ["set", "get", "set", "step"]
+    assert loop.plant.log[0][1][0][0] == "F_ext" and loop.plant.log[2][1][0][0] == "u"
     assert [e[0] for e in loop.controller.log[:3]] == ["set", "get", "step"]
     assert ("step", 0.0, 0.5) in loop.controller.log and ("step", 1.5, 0.5) in loop.controller.log
     assert ("step", 2.0, 0.5) not in loop.plant.log  # no step after the last point
