@@ -95,6 +95,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import crosscheck
+
+    ensure_fmus()
+    problems = crosscheck(args.out)
+    for problem in problems:
+        print(f"problem: {problem}")
+    print(f"cross-check folder {args.out}: {len(problems)} problems")
+    return 1 if problems else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m harness", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -124,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--no-validate", action="store_true", help="skip timing the validate suite")
     p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("crosscheck", help="write both FMUs in the FMI cross-check layout and validate it")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_crosscheck)
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=cmd_list)
     return parser
