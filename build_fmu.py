@@ -11,6 +11,7 @@ zip both together with sources/ (so that `fmpy compile` can rebuild the FMU else
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import shlex
 import shutil
@@ -22,9 +23,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 SRC = ROOT / "fmu_src"
-sys.path.insert(0, str(SRC))
 
-from codegen import ModelDefinitionError, load_model, model_guid, render_c_header, render_model_description  # noqa: E402
+
+def _load_codegen():
+    """fmu_src/codegen.py, loaded by path (fmu_src/ is not put on sys.path, so nothing there shadows a package)."""
+    spec = importlib.util.spec_from_file_location("fmu_codegen", SRC / "codegen.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+_codegen = sys.modules.get("fmu_codegen") or _load_codegen()
+ModelDefinitionError = _codegen.ModelDefinitionError
+load_model, model_guid = _codegen.load_model, _codegen.model_guid
+render_c_header, render_model_description = _codegen.render_c_header, _codegen.render_model_description
 
 MODELS = ("fsmc", "hydraulic_axis")
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
@@ -84,6 +97,7 @@ def package(identifier: str, gen_dir: Path, sources: list[Path], library: Path, 
             for src in sources:
                 fmu.write(src, f"sources/{src.name}")
             fmu.write(library, f"binaries/linux64/{identifier}.so")
+        os.chmod(tmp_name, 0o644)
         os.replace(tmp_name, fmu_path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)
@@ -107,6 +121,9 @@ def build(dist: Path, build_dir: Path, sanitize: bool = False) -> list[Path]:
         fmu_path = dist / f"{identifier}.fmu"
         package(identifier, gen_dir, sources, library, fmu_path)
         products.append(fmu_path)
+    if not sanitize:  # the closed loop as SSP and container FMU; loaded by path: `packaging` is also a PyPI name
+        loop = __import__("runpy").run_path(str(SRC / "packaging.py"))
+        products += [loop["build_ssp"](dist), loop["build_container"](dist)]
     return products
 
 

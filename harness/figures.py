@@ -25,6 +25,7 @@ def _save(fig: plt.Figure, path: Path) -> None:
     handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     with os.fdopen(handle, "wb") as stream:
         stream.write(buffer.getvalue())
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 
 

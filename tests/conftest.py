@@ -1,0 +1,42 @@
+"""Session set-up for the FMU tests: (re)build dist/*.fmu once if it is missing or older than its sources."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+if str(TESTS) not in sys.path:
+    sys.path.insert(0, str(TESTS))
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from fmu_helpers import BUILD, DIST, FMU_NAMES, SRC, fmu_path  # noqa: E402
+
+
+def source_files() -> list[Path]:
+    """Every file the FMUs are built from: fmu_src/** and build_fmu.py."""
+    return [p for p in SRC.rglob("*") if p.is_file() and "__pycache__" not in p.parts] + [ROOT / "build_fmu.py"]
+
+
+def fmus_are_stale() -> bool:
+    """True if a dist/*.fmu is missing or older than any source file."""
+    products = [fmu_path(name) for name in FMU_NAMES]
+    if not all(p.is_file() for p in products):
+        return True
+    newest_source = max(p.stat().st_mtime for p in source_files())
+    return min(p.stat().st_mtime for p in products) < newest_source
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Build the FMUs once per session if needed, before any test module touches dist/."""
+    if not fmus_are_stale():
+        return
+    import build_fmu
+
+    try:
+        build_fmu.build(DIST, BUILD)
+    except Exception as exc:  # BuildError, ModelDefinitionError, or a packaging step: stop with the reason
+        raise pytest.UsageError(f"building the FMUs with build_fmu.build() failed: {exc}") from exc
