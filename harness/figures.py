@@ -52,12 +52,15 @@ def paper_layout(frames: dict[str, pd.DataFrame], title: str, path: Path) -> Non
 
 
 def sweep_envelope(results: list[SweepResult], title: str, path: Path) -> None:
-    """Min/max envelope of x (top) and u (bottom) over the sweep's runs, with the nominal run, per controller."""
+    """Envelope of x (top: min-max and 5th-95th percentile) and u (bottom: min-max) over the sweep's runs, with
+    the nominal run, per controller."""
     fig, axes = plt.subplots(2, len(results), figsize=(5.2 * len(results), 5.5), sharex=True, squeeze=False)
     for col, res in enumerate(results):
         env = res.envelope
-        axes[0, col].fill_between(env["time"], env["x_min"], env["x_max"], color="C0", alpha=0.3,
+        axes[0, col].fill_between(env["time"], env["x_min"], env["x_max"], color="C0", alpha=0.15,
                                   label=f"{len(res.runs)} runs, min-max")
+        axes[0, col].fill_between(env["time"], env["x_p05"], env["x_p95"], color="C0", alpha=0.35,
+                                  label="5th-95th percentile")
         axes[0, col].plot(env["time"], env["x_nominal"], "C0", lw=1, label="nominal plant")
         axes[0, col].plot(env["time"], env["x_ref"], "k--", lw=1, label="reference")
         axes[0, col].set_title(res.controller.upper())

@@ -54,8 +54,9 @@ def _limit_cycle_text(val: "Validation") -> list[str]:
         tail = frame.iloc[int(0.8 * len(frame)):]
         u_tail = tail["u"].to_numpy()
         out.append(f"- Literal SMC at a {period} controller sample period: x goes from 0.144 m to "
-                   f"{frame['x'].iloc[-1]:.4f} m in {frame['time'].iloc[-1]:.2f} s (target 0.070 m); settling time "
-                   f"{_fmt(m['settling_time'])} s; over the last 20% of the run u spans "
+                   f"{frame['x'].iloc[-1]:.4f} m in {frame['time'].iloc[-1]:.2f} s (target 0.070 m); "
+                   + (f"settling time {_fmt(m['settling_time'])} s" if math.isfinite(m["settling_time"])
+                      else "it never settles") + "; over the last 20% of the run u spans "
                    f"[{u_tail.min():.3f}, {u_tail.max():.3f}] V with {_fmt(m['s_sign_changes'])} sign changes of s "
                    f"per second and {_fmt(100 * m['u_hf_power_fraction'])}% of u's power above {HF_CUTOFF_HZ:g} Hz.")
     return out
@@ -96,6 +97,9 @@ def render_report(val: "Validation") -> str:
     now = dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat()
     failed = [c for c in val.checks if not c.passed]
     reproduced = [c for c in val.claims if c.verdict == "reproduced"]
+    other = [c for c in val.claims if c.verdict == "reproduced with other parameters only"]
+    nowhere = [c for c in val.claims if c.verdict == "not reproduced"]
+    untested = [c for c in val.claims if c.verdict == "not evaluated"]
     lines = [
         "# Reproduction report: fuzzy sliding-mode control of an excavator arm axis",
         "",
@@ -108,8 +112,10 @@ def render_report(val: "Validation") -> str:
         "",
         f"- Numerics: {len(val.checks) - len(failed)} of {len(val.checks)} acceptance checks pass"
         + (" (failed: " + ", ".join(c.name for c in failed) + ")." if failed else "."),
-        f"- Claims: {len(reproduced)} of {len(val.claims)} of the paper's result claims reproduce under at least "
-        "one of the settings tried; see the claims table for which and with what numbers.",
+        f"- Claims: of {len(val.claims)} claims, {len(reproduced)} reproduce with the literal design at the "
+        f"paper's sample periods, {len(other)} only with other parameters (boundary layer, or a 10 us sample "
+        f"period), {len(nowhere)} nowhere, and {len(untested)} are not testable from the runs; see the claims "
+        "table for which and with what numbers.",
         *_limit_cycle_text(val),
         "- What to do with this: with the printed constants the law is a high-gain relay (b_hat ~ 2.1e5, so "
         "tanh(b_hat s / 100) switches within |s| ~ 5e-4 m/s2), and its sampled-data behaviour is set by the "
@@ -148,8 +154,11 @@ def render_report(val: "Validation") -> str:
         lines.append("")
     lines += ["## Robustness: +-30% plant parameters, digging scenario", "",
               "Each run draws M, B_v, F_c, G, C_ip, K_v, C_d and beta independently and uniformly within +-30% "
-              "of Table I (Section III-C: \"the elements of the state equation (29) may fluctuate by 30% around "
-              "their nominal values\"); the controller keeps the nominal design.", ""]
+              "of Table I and keeps the draw only if a1, a2, a3 and b of (29), by (30), stay within +-30% of "
+              "nominal (Section III-C: \"the elements of the state equation (29) may fluctuate by 30% around "
+              "their nominal values\"); the controller keeps the nominal design. "
+              + (f"Keeping {len(next(iter(val.sweeps.values())).runs)} runs took "
+                 f"{next(iter(val.sweeps.values())).draws} draws." if val.sweeps else ""), ""]
     lines += _sweep_table(val) + [""]
     for variant in ("literal", "boundary_layer"):
         lines.append(f"![sweep {variant}](figures/sweep_digging_{variant}.png)")

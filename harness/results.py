@@ -32,10 +32,14 @@ def atomic_write(path: Path, write: Callable[[IO[str]], None]) -> None:
 
 
 def _jsonable(value: object) -> object:
+    if hasattr(value, "item") and not isinstance(value, (list, dict, str)):
+        value = value.item()  # numpy scalars
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
     return value
 
 

@@ -21,21 +21,52 @@ _worker_loop: ClosedLoop | None = None
 
 @dataclass
 class SweepResult:
-    """Per-run metrics and parameters, and the min/max envelope of x and u over all runs."""
+    """Per-run metrics and parameters, and the envelope of x (min/max and 5th/95th percentile) and u (min/max)
+    over all runs."""
 
     scenario: str
     controller: str
     runs: pd.DataFrame          # one row per run: run, each drawn parameter, each metric, complete
-    envelope: pd.DataFrame      # time, x_min, x_max, u_min, u_max, x_nominal, x_ref
+    envelope: pd.DataFrame      # time, x_ref, x_nominal, x_min, x_max, x_p05, x_p95, u_min, u_max
     nominal: dict
+    draws: int = 0              # parameter draws made to keep `runs` within the matching bounds
 
 
-def draw_parameters(sweep: Sweep, nominal: dict[str, float], runs: int, seed: int) -> list[dict[str, float]]:
-    """Run i's plant parameters: nominal[p] * U(1 - variation, 1 + variation), independently per parameter,
-    drawn from numpy's default_rng(seed) in run order."""
+#: Table I parameters that enter the matrix entries (30).
+TABLE_I = ("A_p", "B_v", "C_d", "G", "M", "C_ip", "K_v", "P_s", "L", "beta", "rho")
+
+
+def matrix_entries(p: dict[str, float]) -> tuple[float, float, float, float]:
+    """a1, a2, a3 and b_hat of (29) from the plant parameters by (30)."""
+    k = 4.0 * p["beta"] / (p["A_p"] * p["L"])
+    a1 = k * p["C_ip"] / p["M"] * p["G"]
+    a2 = 4.0 * p["beta"] / p["L"] * p["A_p"] / p["M"] + k * p["C_ip"] / p["M"] * p["B_v"] + p["G"] / p["M"]
+    a3 = k * p["C_ip"] + p["B_v"] / p["M"]
+    b = 4.0 * p["beta"] / p["L"] * p["C_d"] / p["M"] * p["K_v"] * (p["P_s"] / p["rho"]) ** 0.5
+    return a1, a2, a3, b
+
+
+def draw_parameters(sweep: Sweep, nominal: dict[str, float], runs: int, seed: int) -> tuple[list[dict], int]:
+    """Plant parameter sets for the runs, and the number of draws it took.
+
+    Each draw sets every parameter p of the sweep to nominal[p] * U(1 - variation, 1 + variation),
+    independently, from numpy's default_rng(seed). A draw is kept only if the resulting a1, a2, a3 and b of (29),
+    by (30), each lie within +-variation of their nominal values: the paper's assumption is that "the elements of
+    the state equation (29) may fluctuate by 30% around their nominal values" (Section III-C), which independent
+    +-30% draws of the physical parameters alone would exceed (a2 scales with beta/M)."""
     rng = np.random.default_rng(seed)
-    factors = rng.uniform(1.0 - sweep.variation, 1.0 + sweep.variation, size=(runs, len(sweep.parameters)))
-    return [{p: nominal[p] * float(f) for p, f in zip(sweep.parameters, row)} for row in factors]
+    reference = matrix_entries(nominal)
+    kept, draws = [], 0
+    while len(kept) < runs:
+        draws += 1
+        if draws > 1000 * runs:
+            raise InputError(f"sweep: fewer than {runs} of {draws - 1} draws keep (29) within +-{sweep.variation:g}")
+        factors = rng.uniform(1.0 - sweep.variation, 1.0 + sweep.variation, size=len(sweep.parameters))
+        params = {p: nominal[p] * float(f) for p, f in zip(sweep.parameters, factors)}
+        entries = matrix_entries({**nominal, **params})
+        if all(abs(e / r - 1.0) <= sweep.variation for e, r in zip(entries, reference)):
+            kept.append(params)
+    return kept, draws
 
 
 def nominal_parameters(names: tuple[str, ...], dist: Path = DIST) -> dict[str, float]:
@@ -74,8 +105,8 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     sweep = scenario.sweep
     runs = sweep.runs if runs is None else runs
     seed = sweep.seed if seed is None else seed
-    nominal = nominal_parameters(sweep.parameters, dist)
-    draws = draw_parameters(sweep, nominal, runs, seed)
+    nominal = nominal_parameters(tuple(dict.fromkeys(TABLE_I + sweep.parameters)), dist)
+    draws, attempts = draw_parameters(sweep, nominal, runs, seed)
     jobs = jobs or os.cpu_count() or 1
     cp = dict(controller_params or {})
     tasks = [(scenario, controller, {}, cp)] + [(scenario, controller, d, cp) for d in draws]
@@ -89,8 +120,10 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     xs = np.array([o[1] for o in outcomes[1:]])
     us = np.array([o[2] for o in outcomes[1:]])
     rows = [{"run": i, **draws[i], **outcomes[i + 1][0], "complete": outcomes[i + 1][3]} for i in range(runs)]
+    nominal = {p: nominal[p] for p in sweep.parameters}
     envelope = pd.DataFrame({"time": times, "x_ref": x_ref, "x_nominal": nominal_x,
                              "x_min": np.nanmin(xs, axis=0), "x_max": np.nanmax(xs, axis=0),
+                             "x_p05": np.nanpercentile(xs, 5, axis=0), "x_p95": np.nanpercentile(xs, 95, axis=0),
                              "u_min": np.nanmin(us, axis=0), "u_max": np.nanmax(us, axis=0)})
     return SweepResult(scenario=scenario.name, controller=controller, runs=pd.DataFrame(rows), envelope=envelope,
-                       nominal=nominal)
+                       nominal=nominal, draws=attempts)
