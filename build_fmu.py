@@ -121,8 +121,8 @@ def build(dist: Path, build_dir: Path, sanitize: bool = False) -> list[Path]:
         fmu_path = dist / f"{identifier}.fmu"
         package(identifier, gen_dir, sources, library, fmu_path)
         products.append(fmu_path)
-    if not sanitize:  # the closed loop as SSP and container FMU; loaded by path: `packaging` is also a PyPI name
-        loop = __import__("runpy").run_path(str(SRC / "packaging.py"))
+    if not sanitize:  # the closed loop as SSP and container FMU; loaded by path
+        loop = __import__("runpy").run_path(str(SRC / "loop_packaging.py"))
         products += [loop["build_ssp"](dist), loop["build_container"](dist)]
     return products
 

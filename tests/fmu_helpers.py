@@ -9,6 +9,8 @@ and record every message the FMU logs.
 """
 from __future__ import annotations
 
+import sys
+
 import atexit
 import ctypes
 import functools
@@ -172,3 +174,18 @@ class FMUInstance:
     def errors(self) -> list[LogRecord]:
         """Logged messages with status fmi2Error or worse."""
         return [m for m in self.messages if m.status >= FMI2_ERROR]
+
+
+def load_packaging() -> "ModuleType":
+    """fmu_src/loop_packaging.py (the SSP and container builders), loaded by path under its own module name."""
+    import importlib.util
+    from types import ModuleType  # noqa: F401
+
+    if "fsmc_packaging" in sys.modules:
+        return sys.modules["fsmc_packaging"]
+    spec = importlib.util.spec_from_file_location("fsmc_packaging", ROOT / "fmu_src" / "loop_packaging.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["fsmc_packaging"] = module
+    spec.loader.exec_module(module)
+    return module
