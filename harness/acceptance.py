@@ -17,7 +17,7 @@ import pandas as pd
 from .compare import compare_signal, read_reference_csv
 from .fmu import Fmu
 from .master import DIST, ROOT, ClosedLoop
-from .metrics import SETTLING_BAND, compute_metrics
+from .metrics import REACHING_BAND, SETTLING_BAND, compute_metrics
 from .scenarios import load_scenario
 
 REFERENCE = ROOT / "reference_data"
@@ -141,6 +141,9 @@ def check_ideal_sliding(frame: pd.DataFrame) -> CheckResult:
     t, x, s = frame["time"].to_numpy(), frame["x"].to_numpy(), frame["s"].to_numpy()
     x_ideal = np.interp(t, ideal["time"].to_numpy(), ideal["x_ideal"].to_numpy())
     step = abs(float(frame["x_ref"].iloc[0] - frame["x"].iloc[0]))
+    if not np.isfinite(metrics["reaching_time"]):
+        return CheckResult("SMC at 10 us follows ideal sliding", False,
+                           f"the run never reaches the sliding surface (|s| stays above {100 * REACHING_BAND:g}% of |s(0)|)")
     after = t >= metrics["reaching_time"]
     deviation = float(np.max(np.abs(x - x_ideal)[after]))
     bibo = float(np.max(np.abs(s[after]))) / 100.0

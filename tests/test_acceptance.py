@@ -1,0 +1,96 @@
+"""The acceptance checks (numerics against the oracle, physics against ideal sliding) as CI tests, and the
+validate pipeline's bookkeeping: claims per setting, staging, never destroying an earlier result."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from harness import acceptance, validate as validate_module
+from harness.claims import load_claims
+from harness.claims_eval import SETTINGS, evaluate_all
+from harness.master import ClosedLoop, RunResult
+from harness.metrics import compute_metrics
+from harness.results import write_run
+from harness.scenarios import load_scenario
+
+
+@pytest.fixture(scope="module")
+def oracle_module():
+    return acceptance.load_oracle_module()
+
+
+def test_closed_loop_matches_oracle() -> None:
+    with ClosedLoop() as loop:
+        result = acceptance.check_closed_loop_vs_oracle(loop)
+    assert result.passed, result.summary
+    assert len(result.notes) == len(acceptance.WELL_POSED) + len(acceptance.INFORMATIONAL)
+
+
+def test_controller_matches_oracle_law(oracle_module) -> None:
+    result = acceptance.check_controller_vs_oracle(oracle_module, samples=100)
+    assert result.passed, result.summary
+
+
+def test_fine_smc_follows_ideal_sliding() -> None:
+    with ClosedLoop() as loop:
+        frame = loop.run(load_scenario("free_motion_fine"), "smc").frame
+    result = acceptance.check_ideal_sliding(frame)
+    assert result.passed, result.summary
+
+
+def test_ideal_sliding_check_fails_for_the_1ms_limit_cycle() -> None:
+    """The physics check can fail: the literal 1 ms run (period-2 limit cycle) is far from ideal sliding."""
+    with ClosedLoop() as loop:
+        frame = loop.run(dataclasses.replace(load_scenario("free_motion"), duration=1.5), "smc").frame
+    assert not acceptance.check_ideal_sliding(frame).passed
+
+
+def test_claims_get_a_verdict_and_a_cell_per_setting() -> None:
+    """Claims evaluated on real (shortened) runs of every scenario and parameter set."""
+    val = validate_module.Validation()
+    with ClosedLoop() as loop:
+        for name in ("free_motion", "digging", "free_motion_10ms", "digging_10ms", "free_motion_fine"):
+            scenario = load_scenario(name)
+            scenario = dataclasses.replace(scenario, duration=min(scenario.duration, 0.5))
+            for variant, params in validate_module.VARIANTS.items():
+                for controller in ("smc", "fsmc"):
+                    frame = loop.run(scenario, controller, controller_params=params).frame
+                    val.metrics[(name, variant, controller)] = compute_metrics(frame)
+    outcomes = evaluate_all(val)
+    assert [o.id for o in outcomes] == [c.id for c in load_claims()]
+    allowed = {"reproduced", "reproduced with other parameters only", "not reproduced", "not evaluated"}
+    for outcome in outcomes:
+        assert outcome.verdict in allowed
+        assert set(outcome.results) == {label for label, _, _ in SETTINGS}
+
+
+def test_failed_validation_leaves_out_untouched(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.md").write_text("earlier good report")
+
+    def broken(stage: Path, val) -> None:
+        (stage / "runs").mkdir()
+        (stage / "runs" / "partial.csv").write_text("time\n0\n")
+        raise RuntimeError("simulated failure mid-validation")
+
+    monkeypatch.setattr(validate_module, "_run_all", broken)
+    with pytest.raises(RuntimeError):
+        validate_module.validate(out)
+    assert (out / "report.md").read_text() == "earlier good report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging folder left behind
+
+
+def test_incomplete_run_is_marked_and_keeps_the_good_one(tmp_path: Path) -> None:
+    good = RunResult(frame=pd.DataFrame({"time": [0.0, 1.0], "x": [1.0, 2.0]}), scenario="s", controller="smc")
+    write_run(tmp_path, good)
+    broken = RunResult(frame=pd.DataFrame({"time": [0.0], "x": [1.0]}), scenario="s", controller="smc",
+                       complete=False, error="fmi2DoStep failed at t = 0.5")
+    path = write_run(tmp_path, broken)
+    assert path.name == "s_smc.incomplete.csv"
+    assert (tmp_path / "s_smc.csv").read_text().splitlines() == ["time,x", "0,1", "1,2"]
+    assert '"complete": false' in (tmp_path / "s_smc.incomplete.json").read_text()
+    assert "fmi2DoStep failed" in (tmp_path / "s_smc.incomplete.json").read_text()
