@@ -189,3 +189,37 @@ def load_packaging() -> "ModuleType":
     sys.modules["fsmc_packaging"] = module
     spec.loader.exec_module(module)
     return module
+
+class Slave:
+    """One FMI 2.0 co-simulation instance through fmpy's FMU2Slave, addressed by variable name."""
+
+    def __init__(self, fmu: Path, instance_name: str) -> None:
+        md = read_model_description(str(fmu))
+        self.unzipdir = extract(str(fmu))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+
+    def set(self, **values: float) -> None:
+        """Set variables by name (Integer variables are rounded to int)."""
+        for name, value in values.items():
+            variable = self.variables[name]
+            if variable.type == "Integer":
+                self.fmu.setInteger([variable.valueReference], [int(value)])
+            else:
+                self.fmu.setReal([variable.valueReference], [float(value)])
+
+    def get(self, *names: str) -> list[float]:
+        """Real variables by name."""
+        return list(self.fmu.getReal([self.variables[n].valueReference for n in names]))
+
+    def initialize(self) -> None:
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzipdir, ignore_errors=True)

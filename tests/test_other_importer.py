@@ -29,7 +29,7 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.ssp.simulation import simulate_ssp
-from fmu_helpers import load_packaging  # noqa: E402
+from fmu_helpers import Slave, load_packaging  # noqa: E402
 
 try:
     from libcosimpy.CosimEnums import CosimVariableType
@@ -149,35 +149,6 @@ def cosim_closed_loop_from_fmus(products: Path) -> Cosim:
 
 
 # ------------------------------------------------------------------------------------------------ fmpy side
-
-
-class Slave:
-    """One FMI 2.0 co-simulation instance through fmpy's FMU2Slave, addressed by variable name."""
-
-    def __init__(self, fmu: Path, instance_name: str) -> None:
-        md = read_model_description(str(fmu))
-        self.unzipdir = extract(str(fmu))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-        self.variables = {v.name: v for v in md.modelVariables}
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-
-    def set(self, **values: float) -> None:
-        for name, value in values.items():
-            variable = self.variables[name]
-            if variable.type == "Integer":
-                self.fmu.setInteger([variable.valueReference], [int(value)])
-            else:
-                self.fmu.setReal([variable.valueReference], [float(value)])
-
-    def get(self, *names: str) -> list[float]:
-        return list(self.fmu.getReal([self.variables[n].valueReference for n in names]))
-
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
 def fmpy_loop(products: Path, params: Mapping[str, float], coupling: str) -> np.ndarray:

@@ -32,7 +32,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv, validate_tree
 from lxml import etree
-from fmu_helpers import load_packaging  # noqa: E402
+from fmu_helpers import Slave, load_packaging  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DIST = ROOT / "dist"
@@ -57,41 +57,6 @@ def products(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert pk.build_ssp(out) == out / pk.SSP_FILE
     assert pk.build_container(out) == out / pk.CONTAINER_FILE
     return out
-
-
-class Slave:
-    """One FMI 2.0 co-simulation instance through fmpy's FMU2Slave, addressed by variable name."""
-
-    def __init__(self, fmu: Path, instance_name: str) -> None:
-        md = read_model_description(str(fmu))
-        self.unzipdir = extract(str(fmu))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-        self.variables = {v.name: v for v in md.modelVariables}
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-
-    def set(self, **values: float) -> None:
-        """Set variables by name (Integer variables are rounded to int)."""
-        for name, value in values.items():
-            variable = self.variables[name]
-            if variable.type == "Integer":
-                self.fmu.setInteger([variable.valueReference], [int(value)])
-            else:
-                self.fmu.setReal([variable.valueReference], [float(value)])
-
-    def get(self, *names: str) -> list[float]:
-        """Real variables by name."""
-        return list(self.fmu.getReal([self.variables[n].valueReference for n in names]))
-
-    def initialize(self) -> None:
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
 def constant(value: float) -> Reference:
