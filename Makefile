@@ -20,6 +20,7 @@ validate: build
 	$(PY) -m harness validate
 
 test: build
+	bash tests/c/install_tools.sh
 	$(PY) -m pytest
 
 clean:

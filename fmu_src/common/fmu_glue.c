@@ -35,12 +35,32 @@ typedef enum {
 /* Array lengths as objects, so that loops over an empty array do not trip -Wtype-limits. */
 static const size_t n_integer_values = N_INTEGER, n_internal_values = N_INTERNAL;
 
-#define INSTANCE_MAGIC 0x464d5531u /* "FMU1" */
+#define INSTANCE_MAGIC 0x464d5532u /* "FMU2": an Instance of this glue's layout (any model) */
 #define SNAPSHOT_MAGIC 0x534e4150u /* "SNAP" */
+#define TAG_GUID_LEN 40u
+
+/* First member of every Instance and Snapshot: the magic says what the object is, the GUID which model it belongs
+ * to. Several FMUs built from this glue can live in one process; their Instance and Snapshot structs differ in size,
+ * so an object of another model must be recognised before anything past the tag is read. */
+typedef struct {
+    unsigned int magic;
+    char guid[TAG_GUID_LEN]; /* MODEL_GUID, NUL-padded */
+} Tag;
+
+typedef char model_guid_fits_the_tag[sizeof MODEL_GUID <= TAG_GUID_LEN ? 1 : -1];
+
+static void set_tag(Tag *tag, unsigned int magic) {
+    tag->magic = magic;
+    memset(tag->guid, 0, sizeof tag->guid);
+    memcpy(tag->guid, MODEL_GUID, sizeof MODEL_GUID - 1);
+}
+
+/* 1 if the tag names this model (the caller has checked the magic). */
+static int tag_is_ours(const Tag *tag) { return strncmp(tag->guid, MODEL_GUID, sizeof tag->guid) == 0; }
 
 /* A snapshot of everything that determines the continuation: values only, no pointers. */
 typedef struct {
-    unsigned int magic;
+    Tag tag;
     Mode mode;
     double time;
     double stop_time;
@@ -49,7 +69,7 @@ typedef struct {
 } Snapshot;
 
 typedef struct {
-    unsigned int magic;
+    Tag tag;                  /* the members up to logging_on are the same for every model */
     fmi2CallbackFunctions cb; /* the host's callbacks; never serialized */
     char *name;
     int logging_on;
@@ -101,6 +121,14 @@ static fmi2Status discard(Instance *inst, const char *fmt, ...) {
     return fmi2Discard;
 }
 
+/* Logs an error through an instance of another model without touching it (its callbacks are at the same place). */
+static void log_foreign(const Instance *other, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog_message(other, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
+}
+
 static const char *mode_name(Mode mode) {
     switch (mode) {
     case MODE_INSTANTIATED: return "instantiated";
@@ -117,7 +145,12 @@ static const char *mode_name(Mode mode) {
  * sequence and entering the error state, when c is a valid instance). */
 static Instance *enter(fmi2Component c, const char *fn, int allowed) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL || inst->magic != INSTANCE_MAGIC) return NULL;
+    if (inst == NULL || inst->tag.magic != INSTANCE_MAGIC) return NULL;
+    if (!tag_is_ours(&inst->tag)) {
+        log_foreign(inst, "%s: the component is an instance of another FMU (GUID %.40s), not of %s %s", fn,
+                    inst->tag.guid, MODEL_IDENTIFIER, MODEL_GUID);
+        return NULL;
+    }
     if (!(inst->mode & allowed)) {
         fail(inst, "%s: illegal call sequence: not allowed in state %s", fn, mode_name(inst->mode));
         return NULL;
@@ -131,6 +164,19 @@ static Instance *enter(fmi2Component c, const char *fn, int allowed) {
 
 #define REQUIRE_NONNULL(fn, ptr)                                         \
     if ((ptr) == NULL) return fail(inst, "%s: argument %s is NULL", #fn, #ptr)
+
+/* Checks that p (the argument named arg) is an FMU state of this model. */
+static fmi2Status check_snapshot(Instance *inst, const char *fn, const char *arg, const void *p) {
+    const Tag *tag = (const Tag *)p;
+    if (tag->magic != SNAPSHOT_MAGIC) return fail(inst, "%s: %s is not an FMU state of %s", fn, arg, MODEL_IDENTIFIER);
+    if (!tag_is_ours(tag))
+        return fail(inst, "%s: %s is an FMU state of another FMU (GUID %.40s), not of %s", fn, arg, tag->guid,
+                    MODEL_IDENTIFIER);
+    return fmi2OK;
+}
+
+#define REQUIRE_SNAPSHOT(fn, arg, ptr)                                         \
+    if (check_snapshot(inst, #fn, arg, (ptr)) != fmi2OK) return fmi2Error
 
 #define REQUIRE_ARRAY(fn, n, ptr)                                                        \
     if ((n) > 0 && (ptr) == NULL) return fail(inst, "%s: argument %s is NULL with n = %lu", #fn, #ptr, (unsigned long)(n))
@@ -223,16 +269,33 @@ static fmi2Status set_values(Instance *inst, const char *fn, VarType type, const
     return fmi2OK;
 }
 
-static void update_outputs(Instance *inst) {
-    if (!inst->outputs_dirty) return;
-    if (inst->mode == MODE_INIT || inst->mode == MODE_INSTANTIATED) model_initialize(&inst->data);
-    model_calculate_outputs(&inst->data);
-    inst->outputs_dirty = 0;
+/* The first Real output that is NaN or infinite, or NULL. */
+static const VarInfo *nonfinite_output(const Instance *inst) {
+    size_t k;
+    for (k = 0; k < N_VARIABLES; k++) {
+        const VarInfo *var = &MODEL_VARIABLES[k];
+        if (var->type == VT_REAL && var->causality == CAUS_OUTPUT && !isfinite(inst->data.real[var->index]))
+            return var;
+    }
+    return NULL;
 }
+
+/* Brings the outputs up to date; returns the first non-finite output (an overflow the caller must report), or NULL. */
+static const VarInfo *update_outputs(Instance *inst) {
+    if (inst->outputs_dirty) {
+        if (inst->mode == MODE_INIT || inst->mode == MODE_INSTANTIATED) model_initialize(&inst->data);
+        model_calculate_outputs(&inst->data);
+        inst->outputs_dirty = 0;
+    }
+    return nonfinite_output(inst);
+}
+
+#define NONFINITE_FMT "output %s = %g is not finite (the inputs or parameters overflow the model)"
 
 static fmi2Status get_values(Instance *inst, const char *fn, VarType type, const fmi2ValueReference vr[], size_t nvr,
                              fmi2Real real_value[], fmi2Integer int_value[]) {
     size_t k;
+    const VarInfo *bad;
     for (k = 0; k < nvr; k++) {
         const VarInfo *var = lookup(vr[k]);
         if (var == NULL) return fail(inst, "%s: vr[%lu] = %u is not a value reference of %s", fn, (unsigned long)k,
@@ -240,7 +303,8 @@ static fmi2Status get_values(Instance *inst, const char *fn, VarType type, const
         if (var->type != type)
             return fail(inst, "%s: %s (vr %u) is a %s variable", fn, var->name, vr[k], type_name(var->type));
     }
-    update_outputs(inst);
+    bad = update_outputs(inst);
+    if (bad != NULL) return fail(inst, "%s: " NONFINITE_FMT, fn, bad->name, inst->data.real[bad->index]);
     for (k = 0; k < nvr; k++) {
         const VarInfo *var = lookup(vr[k]);
         if (type == VT_REAL) real_value[k] = inst->data.real[var->index];
@@ -297,7 +361,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     memcpy(inst->name, instanceName, name_len + 1);
-    inst->magic = INSTANCE_MAGIC;
+    set_tag(&inst->tag, INSTANCE_MAGIC);
     inst->cb = *functions;
     inst->logging_on = loggingOn ? 1 : 0;
     inst->mode = MODE_INSTANTIATED;
@@ -307,11 +371,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 }
 
 void fmi2FreeInstance(fmi2Component c) {
-    Instance *inst = (Instance *)c;
+    Instance *inst = enter(c, "fmi2FreeInstance", MODES_ALL);
     fmi2CallbackFreeMemory free_memory;
-    if (inst == NULL || inst->magic != INSTANCE_MAGIC) return;
+    if (inst == NULL) return; /* NULL, not an instance, or another FMU's instance (logged): never freed here */
     free_memory = inst->cb.freeMemory;
-    inst->magic = 0;
+    inst->tag.magic = 0;
     free_memory(inst->name);
     free_memory(inst);
 }
@@ -356,11 +420,15 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     char msg[MODEL_MSG_LEN];
+    const VarInfo *bad;
     ENTER(fmi2ExitInitializationMode, MODE_INIT);
     if (model_validate(&inst->data, msg)) return fail(inst, "fmi2ExitInitializationMode: %s", msg);
     model_initialize(&inst->data);
     model_calculate_outputs(&inst->data);
     inst->outputs_dirty = 0;
+    bad = nonfinite_output(inst);
+    if (bad != NULL)
+        return fail(inst, "fmi2ExitInitializationMode: initial " NONFINITE_FMT, bad->name, inst->data.real[bad->index]);
     inst->mode = MODE_STEP_COMPLETE;
     return fmi2OK;
 }
@@ -443,7 +511,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ------------------------------------------------------------------------------------------------ FMU state */
 
 static void take_snapshot(const Instance *inst, Snapshot *snap) {
-    snap->magic = SNAPSHOT_MAGIC;
+    set_tag(&snap->tag, SNAPSHOT_MAGIC);
     snap->mode = inst->mode;
     snap->time = inst->time;
     snap->stop_time = inst->stop_time;
@@ -468,8 +536,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     if (snap == NULL) {
         snap = (Snapshot *)inst->cb.allocateMemory(1, sizeof(Snapshot));
         if (snap == NULL) return fail(inst, "fmi2GetFMUstate: out of memory");
-    } else if (snap->magic != SNAPSHOT_MAGIC) {
-        return fail(inst, "fmi2GetFMUstate: *FMUstate is not an FMU state of %s", MODEL_IDENTIFIER);
+    } else {
+        REQUIRE_SNAPSHOT(fmi2GetFMUstate, "*FMUstate", snap);
     }
     take_snapshot(inst, snap);
     *FMUstate = snap;
@@ -480,8 +548,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     const Snapshot *snap = (const Snapshot *)FMUstate;
     ENTER(fmi2SetFMUstate, MODES_ALL);
     REQUIRE_NONNULL(fmi2SetFMUstate, FMUstate);
-    if (snap->magic != SNAPSHOT_MAGIC) return fail(inst, "fmi2SetFMUstate: FMUstate is not an FMU state of %s",
-                                                   MODEL_IDENTIFIER);
+    REQUIRE_SNAPSHOT(fmi2SetFMUstate, "FMUstate", snap);
     restore_snapshot(inst, snap);
     return fmi2OK;
 }
@@ -492,9 +559,8 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     REQUIRE_NONNULL(fmi2FreeFMUstate, FMUstate);
     snap = (Snapshot *)*FMUstate;
     if (snap == NULL) return fmi2OK;
-    if (snap->magic != SNAPSHOT_MAGIC) return fail(inst, "fmi2FreeFMUstate: *FMUstate is not an FMU state of %s",
-                                                   MODEL_IDENTIFIER);
-    snap->magic = 0;
+    REQUIRE_SNAPSHOT(fmi2FreeFMUstate, "*FMUstate", snap);
+    snap->tag.magic = 0;
     inst->cb.freeMemory(snap);
     *FMUstate = NULL;
     return fmi2OK;
@@ -573,7 +639,7 @@ static void encode(const Snapshot *snap, unsigned char *buf) {
 
 /* Decodes and validates a serialized state. Returns 0 on success, otherwise writes a message. */
 static int decode(const unsigned char *buf, size_t size, Snapshot *snap, char msg[MODEL_MSG_LEN]) {
-    char guid[SER_GUID_LEN + 1];
+    unsigned char guid[SER_GUID_LEN];
     size_t k, off = SER_HEADER_SIZE;
     uint32_t mode;
     if (size != SER_SIZE) {
@@ -587,9 +653,12 @@ static int decode(const unsigned char *buf, size_t size, Snapshot *snap, char ms
     }
     if (get_u32(buf + 12) != SER_SIZE) { snprintf(msg, MODEL_MSG_LEN, "size field does not match the buffer size"); return 1; }
     if (get_u32(buf + SER_SIZE - 4) != crc32_ieee(buf, SER_SIZE - 4)) { snprintf(msg, MODEL_MSG_LEN, "checksum mismatch (corrupted state)"); return 1; }
-    memcpy(guid, buf + 16, SER_GUID_LEN);
-    guid[SER_GUID_LEN] = '\0';
-    if (strcmp(guid, MODEL_GUID) != 0) { snprintf(msg, MODEL_MSG_LEN, "state belongs to another FMU (GUID mismatch)"); return 1; }
+    memset(guid, 0, sizeof guid); /* the whole field, padding included, so that an accepted buffer is canonical */
+    memcpy(guid, MODEL_GUID, sizeof MODEL_GUID - 1);
+    if (memcmp(guid, buf + 16, SER_GUID_LEN) != 0) {
+        snprintf(msg, MODEL_MSG_LEN, "state belongs to another FMU (GUID mismatch)");
+        return 1;
+    }
     if (get_u32(buf + 56) != N_REAL || get_u32(buf + 60) != N_INTEGER || get_u32(buf + 64) != N_INTERNAL) {
         snprintf(msg, MODEL_MSG_LEN, "variable counts do not match this FMU");
         return 1;
@@ -600,12 +669,17 @@ static int decode(const unsigned char *buf, size_t size, Snapshot *snap, char ms
         snprintf(msg, MODEL_MSG_LEN, "invalid FMI state %lu", (unsigned long)mode);
         return 1;
     }
-    snap->magic = SNAPSHOT_MAGIC;
+    set_tag(&snap->tag, SNAPSHOT_MAGIC);
     snap->mode = (Mode)mode;
     snap->time = get_f64(buf + 72);
     snap->stop_time = get_f64(buf + 80);
+    if (get_u32(buf + 88) > 1u || get_u32(buf + 92) != 0u) {
+        snprintf(msg, MODEL_MSG_LEN, "invalid stop-time flag %lu or reserved field %lu", (unsigned long)get_u32(buf + 88),
+                 (unsigned long)get_u32(buf + 92));
+        return 1;
+    }
     snap->stop_defined = (int)get_u32(buf + 88);
-    if (!isfinite(snap->time) || !isfinite(snap->stop_time) || snap->stop_defined > 1) {
+    if (!isfinite(snap->time) || !isfinite(snap->stop_time)) {
         snprintf(msg, MODEL_MSG_LEN, "invalid time fields");
         return 1;
     }
@@ -629,8 +703,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     ENTER(fmi2SerializedFMUstateSize, MODES_ALL);
     REQUIRE_NONNULL(fmi2SerializedFMUstateSize, FMUstate);
     REQUIRE_NONNULL(fmi2SerializedFMUstateSize, size);
-    if (((const Snapshot *)FMUstate)->magic != SNAPSHOT_MAGIC)
-        return fail(inst, "fmi2SerializedFMUstateSize: FMUstate is not an FMU state of %s", MODEL_IDENTIFIER);
+    REQUIRE_SNAPSHOT(fmi2SerializedFMUstateSize, "FMUstate", FMUstate);
     *size = SER_SIZE;
     return fmi2OK;
 }
@@ -639,8 +712,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     ENTER(fmi2SerializeFMUstate, MODES_ALL);
     REQUIRE_NONNULL(fmi2SerializeFMUstate, FMUstate);
     REQUIRE_NONNULL(fmi2SerializeFMUstate, serializedState);
-    if (((const Snapshot *)FMUstate)->magic != SNAPSHOT_MAGIC)
-        return fail(inst, "fmi2SerializeFMUstate: FMUstate is not an FMU state of %s", MODEL_IDENTIFIER);
+    REQUIRE_SNAPSHOT(fmi2SerializeFMUstate, "FMUstate", FMUstate);
     if (size < SER_SIZE)
         return fail(inst, "fmi2SerializeFMUstate: size = %lu is smaller than the %lu bytes needed", (unsigned long)size,
                     (unsigned long)SER_SIZE);
@@ -662,8 +734,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     if (snap == NULL) {
         snap = (Snapshot *)inst->cb.allocateMemory(1, sizeof(Snapshot));
         if (snap == NULL) return fail(inst, "fmi2DeSerializeFMUstate: out of memory");
-    } else if (snap->magic != SNAPSHOT_MAGIC) {
-        return fail(inst, "fmi2DeSerializeFMUstate: *FMUstate is not an FMU state of %s", MODEL_IDENTIFIER);
+    } else {
+        REQUIRE_SNAPSHOT(fmi2DeSerializeFMUstate, "*FMUstate", snap);
     }
     *snap = decoded;
     *FMUstate = snap;
@@ -677,6 +749,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     char msg[MODEL_MSG_LEN];
     double t = currentCommunicationPoint, h = communicationStepSize;
     double time_tol;
+    const VarInfo *bad;
+    size_t k;
     ENTER(fmi2DoStep, MODE_STEP_COMPLETE);
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!(isfinite(h) && h > 0)) return fail(inst, "fmi2DoStep: communicationStepSize = %g must be finite and > 0", h);
@@ -685,10 +759,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         return fail(inst, "fmi2DoStep: currentCommunicationPoint = %.17g does not match the FMU time %.17g", t,
                     inst->time);
     if (!isfinite(t + h)) return fail(inst, "fmi2DoStep: t + h = %g is not finite", t + h);
+    if (!(t + h > t))
+        return fail(inst, "fmi2DoStep: communicationStepSize = %g is below the time resolution at t = %.17g", h, t);
     if (inst->stop_defined && t + h > inst->stop_time + 1e-9 * fmax(1.0, fabs(inst->stop_time)))
         return fail(inst, "fmi2DoStep: t + h = %.17g is beyond stopTime = %.17g", t + h, inst->stop_time);
-    update_outputs(inst);
+    bad = update_outputs(inst);
+    if (bad != NULL) return fail(inst, "fmi2DoStep: at t = %.17g: " NONFINITE_FMT, t, bad->name, inst->data.real[bad->index]);
     if (model_do_step(&inst->data, t, h, msg)) return fail(inst, "fmi2DoStep: at t = %.17g: %s", t, msg);
+    for (k = 0; k < n_internal_values; k++)
+        if (!isfinite(inst->data.internal[k]))
+            return fail(inst, "fmi2DoStep: at t = %.17g: internal state %lu = %g is not finite", t, (unsigned long)k,
+                        inst->data.internal[k]);
     inst->time = t + h;
     inst->outputs_dirty = 1;
     return fmi2OK;

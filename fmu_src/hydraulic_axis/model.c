@@ -25,7 +25,9 @@
 /* Local error control of the integrator: weight_i = ATOL_i + RTOL * |y_i|. */
 #define RTOL 1e-9
 static const double ATOL[3] = {1e-12 /* x [m] */, 1e-10 /* v [m/s] */, 1e-2 /* p_L [Pa] */};
+#ifndef MAX_SUBSTEPS /* work limit of one communication step; the fuzz build lowers it to keep each input fast */
 #define MAX_SUBSTEPS 100000000L
+#endif
 
 typedef struct {
     double area, damping, coulomb, stiffness, mass, leakage, stroke, v_scale;

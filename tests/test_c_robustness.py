@@ -1,0 +1,267 @@
+"""Robustness of both FMUs through the raw FMI 2.0 C API (issue: bad calls, bad inputs and saved state never crash a
+host, and every fault is reported).
+
+Runs the C programs of tests/c/:
+  * fmi_robustness.c, built with -std=c99 -Wall -Wextra -Wpedantic -Werror, three ways:
+      - against the libraries inside dist/*.fmu (the full program),
+      - with -fsanitize=address,undefined against build/sanitize/*.so (build_fmu.py --sanitize, same compiler),
+      - under valgrind --error-exitcode=1 --leak-check=full against the normal build;
+    the sanitizer and valgrind runs use --quick: every check, but the plant's input grid without the stiff
+    combinations (long steps resting on an end stop with a large |u|, seconds of CPU each);
+  * fuzz_fmi.c, a libFuzzer target per FMU (clang), first on tests/c/regressions/<model>/, then for FUZZ_SECONDS
+    (default 60) seconds from the seed corpus tests/c/corpus/<model>/.
+
+The tools come from tests/c/install_tools.sh. A missing tool fails the test under CI (CI=true) and skips it
+elsewhere. Logs go to build/c_tests/.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+C_DIR = ROOT / "tests" / "c"
+SRC = ROOT / "fmu_src"
+DIST = ROOT / "dist"
+BUILD = ROOT / "build"
+OUT = BUILD / "c_tests"
+MODELS = ("fsmc", "hydraulic_axis")
+OTHER = {"fsmc": "hydraulic_axis", "hydraulic_axis": "fsmc"}
+IN_CI = os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
+FUZZ_SECONDS = int(os.environ.get("FUZZ_SECONDS", "60"))
+STRICT_C = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
+# The plant's work limit per communication step, lowered in the fuzz build so that every input runs in milliseconds.
+FUZZ_MAX_SUBSTEPS = "5000L"
+
+
+def missing_tool(message: str) -> None:
+    """Fail under CI (a tool that install_tools.sh should have provided), skip elsewhere."""
+    message += " (run tests/c/install_tools.sh)"
+    if IN_CI:
+        pytest.fail(message)
+    pytest.skip(message)
+
+
+def c_compiler() -> list[str]:
+    """$CC if set, else gcc, else cc; also used for build_fmu.py --sanitize so that the ASan runtimes match."""
+    if os.environ.get("CC"):
+        command = shlex.split(os.environ["CC"])
+        if shutil.which(command[0]):
+            return command
+        missing_tool(f"the compiler CC={os.environ['CC']!r} is not on PATH")
+    for name in ("gcc", "cc"):
+        if shutil.which(name):
+            return [name]
+    missing_tool("no C compiler (gcc or cc) on PATH")
+    raise AssertionError("unreachable")
+
+
+def run(command: list[str], log_name: str, timeout: float, env: dict[str, str] | None = None,
+        cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run a command, keep its output in build/c_tests/<log_name>.log, and return the completed process."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    try:
+        result = subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd,
+                                errors="replace")
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"timed out after {timeout} s: {' '.join(map(str, command))}\n{exc.stdout or ''}{exc.stderr or ''}")
+    (OUT / f"{log_name}.log").write_text(f"$ {shlex.join(map(str, command))}\n{result.stdout}{result.stderr}")
+    return result
+
+
+def tail(text: str, lines: int = 60) -> str:
+    return "\n".join(text.splitlines()[-lines:])
+
+
+def compile_c(command: list[str], what: str) -> None:
+    result = run(command, f"compile_{what}", timeout=180)
+    assert result.returncode == 0, f"compiling {what} failed:\n$ {shlex.join(command)}\n{result.stdout}{result.stderr}"
+
+
+# ------------------------------------------------------------------------------------------------ fixtures
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[str, dict[str, str]]:
+    """Each dist/<model>.fmu unzipped: {model: {"lib": path of the .so, "guid": GUID from modelDescription.xml}}."""
+    root = tmp_path_factory.mktemp("fmus")
+    found = {}
+    for model in MODELS:
+        fmu = DIST / f"{model}.fmu"
+        assert fmu.is_file(), f"{fmu} is missing: run `make build`"
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(root / model)
+        description = ET.parse(root / model / "modelDescription.xml").getroot()
+        identifier = description.find("CoSimulation").get("modelIdentifier")
+        lib = root / model / "binaries" / "linux64" / f"{identifier}.so"
+        assert lib.is_file(), f"{fmu} has no binaries/linux64/{identifier}.so"
+        found[model] = {"lib": str(lib), "guid": description.get("guid"), "xml": str(root / model / "modelDescription.xml")}
+    return found
+
+
+@pytest.fixture(scope="module")
+def robustness_program(tmp_path_factory) -> Path:
+    """fmi_robustness built normally (also the binary that valgrind runs)."""
+    compiler = c_compiler()
+    exe = tmp_path_factory.mktemp("robustness") / "fmi_robustness"
+    compile_c([*compiler, *STRICT_C, "-O2", "-g", f"-I{SRC / 'include'}", str(C_DIR / "fmi_robustness.c"),
+               "-o", str(exe), "-ldl", "-lpthread", "-lm"], "fmi_robustness")
+    return exe
+
+
+@pytest.fixture(scope="module")
+def sanitized(tmp_path_factory) -> tuple[Path, dict[str, Path]]:
+    """fmi_robustness with ASan+UBSan, and build/sanitize/*.so built by build_fmu.py --sanitize with the same compiler."""
+    compiler = c_compiler()
+    probe_dir = tmp_path_factory.mktemp("asan_probe")
+    (probe_dir / "main.c").write_text("int main(void) { return 0; }\n")
+    probe = run([*compiler, *SANITIZE, str(probe_dir / "main.c"), "-o", str(probe_dir / "main")], "probe_asan", 60)
+    if probe.returncode != 0:
+        missing_tool(f"{compiler[0]} cannot link -fsanitize=address,undefined programs: {probe.stderr.strip()}")
+    env = dict(os.environ, CC=shlex.join(compiler))
+    result = run([sys.executable, str(ROOT / "build_fmu.py"), "--sanitize"], "build_sanitize", 300, env=env, cwd=ROOT)
+    assert result.returncode == 0, f"build_fmu.py --sanitize failed:\n{result.stdout}{result.stderr}"
+    libs = {model: BUILD / "sanitize" / f"{model}.so" for model in MODELS}
+    for lib in libs.values():
+        assert lib.is_file(), f"build_fmu.py --sanitize did not write {lib}"
+    exe = tmp_path_factory.mktemp("robustness_asan") / "fmi_robustness_asan"
+    compile_c([*compiler, *STRICT_C, *SANITIZE, "-O1", "-g", f"-I{SRC / 'include'}", str(C_DIR / "fmi_robustness.c"),
+               "-o", str(exe), "-ldl", "-lpthread", "-lm"], "fmi_robustness_asan")
+    return exe, libs
+
+
+def robustness_args(fmus: dict, model: str, libs: dict | None = None) -> list[str]:
+    other = OTHER[model]
+    lib = str(libs[model]) if libs else fmus[model]["lib"]
+    other_lib = str(libs[other]) if libs else fmus[other]["lib"]
+    return [model, lib, fmus[model]["guid"], other, other_lib, fmus[other]["guid"]]
+
+
+def assert_all_checks_passed(result: subprocess.CompletedProcess, model: str) -> None:
+    output = result.stdout + result.stderr
+    summary = re.search(rf"^{model}: (\d+) checks, (\d+) failed$", result.stdout, re.M)
+    failures = "\n".join(line for line in output.splitlines() if line.startswith("FAIL"))
+    assert result.returncode == 0 and summary and summary.group(2) == "0", (
+        f"fmi_robustness {model}: exit status {result.returncode}\n{failures[:20000]}\n...\n{tail(output)}")
+    assert int(summary.group(1)) > 1000, f"only {summary.group(1)} checks ran"
+    print(f"{model}: {summary.group(1)} checks passed")
+
+
+# ------------------------------------------------------------------------------------------------ tests
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_variable_table_matches_model_description(fmus, robustness_program, model):
+    """The robustness program's own variable table (names, value references, types, causality, variability, start,
+    bounds) is the FMU's modelDescription.xml."""
+    result = run([str(robustness_program), "--list", model], f"list_{model}", 30)
+    assert result.returncode == 0, result.stderr
+    expected = []
+    for var in ET.parse(fmus[model]["xml"]).getroot().find("ModelVariables"):
+        typed = next(iter(var))
+        fields = [var.get("name"), var.get("valueReference"), typed.tag, var.get("causality"),
+                  var.get("variability", "continuous")]
+        for attribute in ("start", "min", "max"):
+            value = typed.get(attribute)
+            fields.append(f"{attribute}={float(value)!r}" if value is not None else f"{attribute}=-")
+        expected.append(fields)
+    listed = []
+    for line in result.stdout.splitlines():
+        fields = line.split()
+        listed.append(fields[:5] + [f"{f.split('=')[0]}={float(f.split('=')[1])!r}" if not f.endswith("=-") else f
+                                    for f in fields[5:]])
+    assert listed == expected
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_robustness_normal_build(fmus, robustness_program, model):
+    """Every check against the library shipped in dist/<model>.fmu."""
+    result = run([str(robustness_program), *robustness_args(fmus, model)], f"robustness_{model}", 300)
+    assert_all_checks_passed(result, model)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_robustness_asan_ubsan(fmus, sanitized, model):
+    """The same program and the FMU library instrumented with AddressSanitizer (incl. leaks) and UBSan."""
+    exe, libs = sanitized
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:abort_on_error=0:exitcode=86",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=87")
+    result = run([str(exe), "--quick", *robustness_args(fmus, model, libs)], f"robustness_asan_{model}", 300, env=env)
+    assert "Sanitizer" not in result.stderr and "runtime error" not in result.stderr, tail(result.stderr, 80)
+    assert_all_checks_passed(result, model)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_robustness_valgrind(fmus, robustness_program, model):
+    """The normal build under valgrind's memcheck: no invalid access, no uninitialised use, no leak."""
+    if not shutil.which("valgrind"):
+        missing_tool("valgrind is not installed")
+    result = run(["valgrind", "--error-exitcode=1", "--leak-check=full", "--track-origins=yes",
+                  str(robustness_program), "--quick", *robustness_args(fmus, model)], f"robustness_valgrind_{model}",
+                 400)
+    assert "ERROR SUMMARY: 0 errors" in result.stderr, tail(result.stderr, 80)
+    assert_all_checks_passed(result, model)
+
+
+@pytest.fixture(scope="module")
+def clang() -> str:
+    path = shutil.which("clang")
+    if path is None:
+        missing_tool("clang is not installed")
+    return path
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fuzz(clang, tmp_path, model):
+    """libFuzzer on the model linked directly: first every committed regression input, then FUZZ_SECONDS of fuzzing
+    from the seed corpus. A crash is saved under build/c_tests/fuzz_artifacts_<model>/: add it to
+    tests/c/regressions/<model>/ with the fix."""
+    gen = BUILD / "gen" / model
+    assert (gen / "model_vars.h").is_file(), f"{gen / 'model_vars.h'} is missing: run `make build`"
+    exe = tmp_path / f"fuzz_{model}"
+    command = [clang, *STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
+               f"-DMAX_SUBSTEPS={FUZZ_MAX_SUBSTEPS}", f"-I{SRC / 'include'}", f"-I{SRC / 'common'}", f"-I{gen}",
+               str(C_DIR / "fuzz_fmi.c"), str(SRC / "common" / "fmu_glue.c"), str(SRC / model / "model.c"), "-lm",
+               "-o", str(exe)]
+    result = run(command, f"compile_fuzz_{model}", 300)
+    if result.returncode != 0 and "libclang_rt" in result.stderr:
+        missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
+    assert result.returncode == 0, f"compiling the fuzz target failed:\n{result.stderr}"
+
+    artifacts = OUT / f"fuzz_artifacts_{model}"
+    shutil.rmtree(artifacts, ignore_errors=True)
+    artifacts.mkdir(parents=True)
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1")
+
+    regressions = sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file())
+    if regressions:
+        result = run([str(exe), f"-artifact_prefix={artifacts}/", *map(str, regressions)], f"fuzz_regressions_{model}",
+                     120, env=env)
+        assert result.returncode == 0, f"a regression input fails again:\n{tail(result.stderr, 80)}"
+
+    seeds = C_DIR / "corpus" / model
+    assert len(list(seeds.glob("*"))) >= 3, f"the seed corpus {seeds} is missing"
+    work_corpus = tmp_path / "corpus"  # new units go here; the committed seeds stay untouched
+    work_corpus.mkdir()
+    result = run([str(exe), f"-max_total_time={FUZZ_SECONDS}", "-timeout=20", "-rss_limit_mb=2048",
+                  "-print_final_stats=1", f"-artifact_prefix={artifacts}/", str(work_corpus), str(seeds)],
+                 f"fuzz_{model}", FUZZ_SECONDS + 120, env=env)
+    found = sorted(p.name for p in artifacts.iterdir())
+    assert result.returncode == 0 and not found, (
+        f"the fuzzer found a problem (inputs in {artifacts}: {found}):\n{tail(result.stderr, 80)}")
+    done = re.findall(r"^#(\d+)\s+DONE\s+cov: (\d+) ft: (\d+) corp: (\d+)/\S+.*?exec/s: (\d+)", result.stderr, re.M)
+    assert done, f"no libFuzzer summary in the output:\n{tail(result.stderr)}"
+    runs, cov, features, units, per_second = done[-1]
+    assert int(runs) >= 100 * FUZZ_SECONDS, f"only {runs} inputs ran in {FUZZ_SECONDS} s"
+    print(f"fuzz {model}: {runs} runs in {FUZZ_SECONDS} s ({per_second} exec/s), coverage {cov} edges, "
+          f"{features} features, corpus {units} inputs, no crash")
