@@ -422,8 +422,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     char msg[MODEL_MSG_LEN];
     const VarInfo *bad;
     ENTER(fmi2ExitInitializationMode, MODE_INIT);
+    model_initialize(&inst->data); /* states from the final parameters, then every check on both */
     if (model_validate(&inst->data, msg)) return fail(inst, "fmi2ExitInitializationMode: %s", msg);
-    model_initialize(&inst->data);
     model_calculate_outputs(&inst->data);
     inst->outputs_dirty = 0;
     bad = nonfinite_output(inst);

@@ -7,6 +7,12 @@
  *   (A_p L / (4 beta)) dp_L/dt = Q_L - A_p v - C_ip p_L                            (30) with V_t = A_p L
  *   Q_L = C_d K_v u sqrt(max(P_s - sign(u) p_L, 0) / rho)                          b of (30)
  *
+ * Below a pressure drop dp_t (1e5 Pa by default, 0.5% of P_s) across the metering edge, sqrt(dp) is replaced by the
+ * C1 polynomial dp (3 - dp/dp_t) / (2 sqrt(dp_t)), which meets sqrt at dp_t with the same slope and goes to zero with
+ * a finite slope: flow at small pressure drops is laminar, and an infinite slope at dp = 0 would make the pressure
+ * equation infinitely stiff when the piston rests on an end stop with the valve open. Above dp_t (every state of
+ * the paper's scenarios) the law is exactly (30).
+ *
  * The paper writes sgn(dx1/dt) inside b; the orifice physics uses the spool direction sign(u). They agree whenever
  * the piston moves in the direction the valve drives it.
  *
@@ -34,6 +40,7 @@ typedef struct {
     double k_pressure; /* 4 beta / (A_p L) */
     double q_gain;     /* C_d K_v u / sqrt(rho), the orifice flow per sqrt(Pa) */
     double supply, u_sign, f_ext;
+    double dp_t, sqrt_dp_t; /* orifice transition pressure drop and its square root */
 } Coefficients;
 
 static Coefficients coefficients(const ModelData *data) {
@@ -51,6 +58,8 @@ static Coefficients coefficients(const ModelData *data) {
     k.supply = R(P_s);
     k.u_sign = (R(u) > 0) - (R(u) < 0);
     k.f_ext = R(F_ext);
+    k.dp_t = R(dp_t);
+    k.sqrt_dp_t = sqrt(R(dp_t));
     return k;
 }
 
@@ -66,9 +75,16 @@ static int contact_state(const Coefficients *k, double x, double v, double p) {
     return 0;
 }
 
+/* sqrt(max(dp, 0)), with the laminar C1 transition below dp_t described at the top of this file. */
+static double orifice_root(const Coefficients *k, double dp) {
+    if (dp >= k->dp_t) return sqrt(dp);
+    if (dp <= 0.0) return 0.0;
+    return dp * (3.0 - dp / k->dp_t) / (2.0 * k->sqrt_dp_t);
+}
+
 static void derivatives(const Coefficients *k, int contact, const double y[3], double dy[3]) {
     const double v = contact ? 0.0 : y[1];
-    const double flow = k->q_gain * sqrt(fmax(k->supply - k->u_sign * y[2], 0.0)); /* Q_L */
+    const double flow = k->q_gain * orifice_root(k, k->supply - k->u_sign * y[2]); /* Q_L */
     dy[0] = v;
     dy[1] = contact ? 0.0 : net_force(k, y[0], v, y[2]) / k->mass;
     dy[2] = k->k_pressure * (flow - k->area * v - k->leakage * y[2]);
@@ -123,6 +139,10 @@ void model_calculate_outputs(ModelData *data) {
 int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
     if (R(x0) > R(L)) {
         snprintf(msg, MODEL_MSG_LEN, "x0 = %.17g is outside the stroke [0, L = %.17g]", R(x0), R(L));
+        return 1;
+    }
+    if (!(R(x) >= 0.0 && R(x) <= R(L))) { /* a restored state must keep the piston within the stroke */
+        snprintf(msg, MODEL_MSG_LEN, "x = %.17g is outside the stroke [0, L = %.17g]", R(x), R(L));
         return 1;
     }
     return 0;

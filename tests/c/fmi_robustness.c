@@ -273,6 +273,7 @@ static const Var PLANT_VARS[] = {
     PAR_GE0("C_ip", 26, "fixed", 2.4e-13), PAR_GT0("K_v", 27, "fixed", 2.0e-5), PAR_GT0("P_s", 28, "fixed", 1.86e7),
     PAR_GT0("L", 29, "fixed", 0.442), PAR_GT0("beta", 30, "fixed", 3.45e8), PAR_GT0("rho", 31, "fixed", 850.0),
     PAR_GE0("x0", 32, "fixed", 0.144), PAR_GT0("v_s", 33, "fixed", 1.0e-3),
+    PAR_GT0("dp_t", 34, "fixed", 1.0e5),
 };
 
 static const Var FSMC_VARS[] = {
@@ -1130,7 +1131,7 @@ static void test_bounds(const Ctx *X) {
     if (m->is_plant) {
         static const struct { const char *name; double value; } cases[] = {
             {"M", 0.0}, {"M", -30.0}, {"P_s", 0.0}, {"P_s", -1.0}, {"L", 0.0}, {"A_p", -0.0}, {"beta", 0.0},
-            {"rho", 0.0}, {"v_s", 0.0}, {"x0", -1e-9}, {"K_v", 0.0}, {"C_d", 0.0}, {"B_v", -1.0}, {"C_ip", -1e-20},
+            {"rho", 0.0}, {"v_s", 0.0}, {"dp_t", 0.0}, {"x0", -1e-9}, {"K_v", 0.0}, {"C_d", 0.0}, {"B_v", -1.0}, {"C_ip", -1e-20},
         };
         for (k = 0; k < sizeof cases / sizeof cases[0]; k++) {
             if (inst_new(&I, &X->fmu, "plant_case", 0) == NULL) continue;
