@@ -265,6 +265,9 @@ def render_c_header(model: Model, guid: str) -> str:
     for v in model.variables:
         vr_map[v.vr] = position[v.name]
     out.append("static const int MODEL_VR_TO_VAR[MODEL_MAX_VR + 1] = {" + ", ".join(map(str, vr_map)) + "};")
+    outputs = [str(position[v.name]) for v in model.variables if v.causality == "output" and v.type == "Real"]
+    out.append(f"#define N_REAL_OUTPUTS {len(outputs)}u")
+    out.append(f"static const int MODEL_REAL_OUTPUTS[{max(1, len(outputs))}] = {{{', '.join(outputs) or '0'}}};")
     starts = ", ".join(_c_double(s.start) for s in model.internals) or "0.0"
     out += [
         f"static const double MODEL_INTERNAL_START[{max(1, len(model.internals))}] = {{{starts}}};",

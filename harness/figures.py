@@ -29,16 +29,34 @@ def _save(fig: plt.Figure, path: Path) -> None:
     os.replace(tmp, path)
 
 
+#: Records longer than this are drawn as the min-max band of MAX_POINTS bins (a line per sample would only be
+#: slower to draw and no more visible at the figure's resolution).
+MAX_POINTS = 4000
+
+
+def _trace(ax: plt.Axes, t: pd.Series, y: pd.Series, style: str, **kwargs: object) -> None:
+    """Plot y(t) as a line, or as the per-bin min-max band when the record has more than MAX_POINTS samples."""
+    if len(t) <= MAX_POINTS:
+        ax.plot(t, y, style, **kwargs)
+        return
+    n = len(t) // MAX_POINTS
+    m = n * (len(t) // n)
+    bins = y.to_numpy()[:m].reshape(-1, n)
+    t_bins = t.to_numpy()[:m].reshape(-1, n)[:, 0]
+    ax.fill_between(t_bins, bins.min(axis=1), bins.max(axis=1), color=style.lstrip("k-") or "k", lw=0.5,
+                    label=kwargs.get("label"))
+
+
 def paper_layout(frames: dict[str, pd.DataFrame], title: str, path: Path) -> None:
     """Three rows (x and x_ref [m], u [V], p_L [MPa]) by one column per controller (e.g. SMC, FSMC)."""
     fig, axes = plt.subplots(3, len(frames), figsize=(5.2 * len(frames), 7.5), sharex=True, squeeze=False)
     for col, (label, frame) in enumerate(frames.items()):
         t = frame["time"]
-        axes[0, col].plot(t, frame["x_ref"], "k--", lw=1, label="reference")
-        axes[0, col].plot(t, frame["x"], "C0", lw=1.2, label="piston position")
+        _trace(axes[0, col], t, frame["x_ref"], "k--", lw=1, label="reference")
+        _trace(axes[0, col], t, frame["x"], "C0", lw=1.2, label="piston position")
         axes[0, col].set_title(label)
-        axes[1, col].plot(t, frame["u"], "C1", lw=0.8)
-        axes[2, col].plot(t, frame["p_L"] / 1e6, "C2", lw=0.8)
+        _trace(axes[1, col], t, frame["u"], "C1", lw=0.8)
+        _trace(axes[2, col], t, frame["p_L"] / 1e6, "C2", lw=0.8)
         axes[2, col].set_xlabel("time [s]")
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)

@@ -2,7 +2,7 @@
 
 A thin layer over fmpy's read_model_description / extract / FMU2Slave: it records the FMU's log messages, turns
 failed FMI calls into FmuCallError carrying those messages, sets start values by name with type and range
-checks done by the FMU itself, and hands the master loop the raw ctypes entry points it needs.
+checks done by the FMU itself, and hands the master loop lean ctypes entry points (no argument conversion).
 """
 from __future__ import annotations
 
@@ -104,14 +104,23 @@ class Fmu:
         self.messages.clear()
         self.call("reset")
 
-    def raw(self, function: str) -> ctypes._CFuncPtr:
-        """The raw ctypes entry point (argument types set by fmpy), for the master loop's hot path."""
-        return self.slave._functions[function]
+    def fast(self, function: str) -> ctypes._CFuncPtr:
+        """A fresh entry point without argument conversions (about 3x cheaper per call than fmpy's): every argument
+        must be a ctypes object of the C type (c_void_p handle, arrays, c_size_t, c_double, c_int)."""
+        entry = self.slave.dll[function]
+        entry.restype = ctypes.c_int
+        entry.argtypes = None
+        return entry
 
     @property
     def component(self) -> ctypes.c_void_p:
         """The fmi2Component handle."""
         return self.slave.component
+
+    @property
+    def handle(self) -> ctypes.c_void_p:
+        """The fmi2Component as a ctypes object, for the entry points of fast()."""
+        return ctypes.c_void_p(self.slave.component)
 
     def close(self) -> None:
         """Free the instance and delete the extracted files."""

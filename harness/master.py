@@ -5,7 +5,7 @@ At each communication point t_k = k*h (h = plant step, k = 0..N):
   2. read the plant outputs x, v, a, p_L;
   3. if k is a controller sample (k % ratio == 0): set the controller inputs (x_ref, v_ref, a_ref at t_k and the
      measured x, v, a), read u, u_eq, u_sw, u_fuzzy, s, and step the controller by ratio*h (u is then held);
-  4. set the plant's u (held);
+  4. set the plant's u (held: it changes only at controller samples);
   5. record every signal at t_k;
   6. step the plant by h (for k < N).
 """
@@ -107,42 +107,51 @@ class ClosedLoop:
 
     def _loop(self, scenario: Scenario, times: np.ndarray, reference: np.ndarray, f_ext: np.ndarray,
               plant_rows: np.ndarray, controller_rows: np.ndarray) -> tuple[int, str | None]:
-        """The master loop; returns the number of recorded rows and an error message (None if it completed)."""
+        """The master loop; returns the number of recorded rows and an error message (None if it completed).
+        Every argument of the FMI calls is a ctypes object built before the loop (Fmu.fast takes no conversions)."""
         plant, ctrl = self.plant, self.controller
-        p, c = plant.component, ctrl.component
-        get_real_p, set_real_p, step_p = plant.raw("fmi2GetReal"), plant.raw("fmi2SetReal"), plant.raw("fmi2DoStep")
-        get_real_c, set_real_c, step_c = ctrl.raw("fmi2GetReal"), ctrl.raw("fmi2SetReal"), ctrl.raw("fmi2DoStep")
+        p, c = plant.handle, ctrl.handle
+        get_real_p, set_real_p, step_p = plant.fast("fmi2GetReal"), plant.fast("fmi2SetReal"), plant.fast("fmi2DoStep")
+        get_real_c, set_real_c, step_c = ctrl.fast("fmi2GetReal"), ctrl.fast("fmi2SetReal"), ctrl.fast("fmi2DoStep")
         vr_p_out = _array(ctypes.c_uint, tuple(plant.vr(n) for n in PLANT_OUT))
         vr_p_u, vr_p_f = _array(ctypes.c_uint, (plant.vr("u"),)), _array(ctypes.c_uint, (plant.vr("F_ext"),))
         vr_c_in = _array(ctypes.c_uint, tuple(ctrl.vr(n) for n in CONTROLLER_IN))
         vr_c_out = _array(ctypes.c_uint, tuple(ctrl.vr(n) for n in CONTROLLER_OUT))
         p_out, p_u, p_f = (ctypes.c_double * 4)(), (ctypes.c_double * 1)(), (ctypes.c_double * 1)()
         c_in, c_out = (ctypes.c_double * 6)(), (ctypes.c_double * 5)()
-        p_out_view, c_out_view = np.ctypeslib.as_array(p_out), np.ctypeslib.as_array(c_out)
-        h, ratio, last = scenario.plant_step, scenario.ratio, len(times) - 1
-        h_controller = h * ratio
-        for k in range(len(times)):
-            t = float(times[k])
-            p_f[0] = f_ext[k]
-            if set_real_p(p, vr_p_f, 1, p_f) >= FIRST_FAILING_STATUS:
-                return k, str(plant.error(f"fmi2SetReal(F_ext) failed at t = {t}"))
-            if get_real_p(p, vr_p_out, 4, p_out) >= FIRST_FAILING_STATUS:
-                return k, str(plant.error(f"fmi2GetReal failed at t = {t}"))
-            if k % ratio == 0:
-                c_in[0], c_in[1], c_in[2] = reference[k]
-                c_in[3], c_in[4], c_in[5] = p_out[0], p_out[1], p_out[2]
-                if (set_real_c(c, vr_c_in, 6, c_in) >= FIRST_FAILING_STATUS
-                        or get_real_c(c, vr_c_out, 5, c_out) >= FIRST_FAILING_STATUS
-                        or (k < last and step_c(c, t, h_controller, 1) >= FIRST_FAILING_STATUS)):
-                    return k, str(ctrl.error(f"controller failed at t = {t}"))
-            p_u[0] = c_out[0]
-            if set_real_p(p, vr_p_u, 1, p_u) >= FIRST_FAILING_STATUS:
-                return k, str(plant.error(f"fmi2SetReal(u) failed at t = {t}"))
-            plant_rows[k] = p_out_view
-            controller_rows[k] = c_out_view
-            if k < last and step_p(p, t, h, 1) >= FIRST_FAILING_STATUS:
-                return k + 1, str(plant.error(f"fmi2DoStep failed at t = {t}"))
-        return len(times), None
+        one, four, five, six = (ctypes.c_size_t(n) for n in (1, 4, 5, 6))
+        h, h_controller, no_rewind = (ctypes.c_double(scenario.plant_step),
+                                      ctypes.c_double(scenario.plant_step * scenario.ratio), ctypes.c_int(1))
+        ratio, last = scenario.ratio, len(times) - 1
+        ref, forces, plant_rec, ctrl_rec, force_set = reference.tolist(), f_ext.tolist(), [], [], None
+        try:
+            for k, t in enumerate(times.tolist()):
+                now = ctypes.c_double(t)
+                if forces[k] != force_set:  # F_ext is piecewise constant: set it when it changes
+                    p_f[0] = force_set = forces[k]
+                    if set_real_p(p, vr_p_f, one, p_f) >= FIRST_FAILING_STATUS:
+                        return k, str(plant.error(f"fmi2SetReal(F_ext) failed at t = {t}"))
+                if get_real_p(p, vr_p_out, four, p_out) >= FIRST_FAILING_STATUS:
+                    return k, str(plant.error(f"fmi2GetReal failed at t = {t}"))
+                if k % ratio == 0:
+                    c_in[0], c_in[1], c_in[2] = ref[k]
+                    c_in[3], c_in[4], c_in[5] = p_out[0], p_out[1], p_out[2]
+                    if (set_real_c(c, vr_c_in, six, c_in) >= FIRST_FAILING_STATUS
+                            or get_real_c(c, vr_c_out, five, c_out) >= FIRST_FAILING_STATUS
+                            or (k < last and step_c(c, now, h_controller, no_rewind) >= FIRST_FAILING_STATUS)):
+                        return k, str(ctrl.error(f"controller failed at t = {t}"))
+                    p_u[0] = c_out[0]
+                    if set_real_p(p, vr_p_u, one, p_u) >= FIRST_FAILING_STATUS:
+                        return k, str(plant.error(f"fmi2SetReal(u) failed at t = {t}"))
+                plant_rec.append(p_out[:])
+                ctrl_rec.append(c_out[:])
+                if k < last and step_p(p, now, h, no_rewind) >= FIRST_FAILING_STATUS:
+                    return k + 1, str(plant.error(f"fmi2DoStep failed at t = {t}"))
+            return len(times), None
+        finally:
+            if plant_rec:
+                plant_rows[:len(plant_rec)] = plant_rec
+                controller_rows[:len(ctrl_rec)] = ctrl_rec
 
 
 def run_scenario(scenario: Scenario, controller: str = "fsmc", plant_params: Mapping[str, float] | None = None,

@@ -48,6 +48,15 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write(path, lambda f: json.dump(_jsonable(data), f, indent=2, sort_keys=False))
 
 
+def write_frame_csv(path: Path, frame) -> None:
+    """Atomically write a numeric DataFrame as CSV: a header of the column names, then 10 significant digits per
+    value (numpy's savetxt, several times faster than pandas' float formatting)."""
+    import numpy as np
+
+    atomic_write(path, lambda f: np.savetxt(f, frame.to_numpy(dtype=float), fmt="%.10g", delimiter=",",
+                                            header=",".join(frame.columns), comments=""))
+
+
 def run_stem(result: RunResult) -> str:
     """File stem of a run: <scenario>_<controller>."""
     return f"{result.scenario}_{result.controller}"
@@ -59,7 +68,7 @@ def write_run(out_dir: Path, result: RunResult, metrics: dict | None = None, ste
     stem = stem or run_stem(result)
     suffix = "" if result.complete else ".incomplete"
     csv_path = out_dir / f"{stem}{suffix}.csv"
-    atomic_write(csv_path, lambda f: result.frame.to_csv(f, index=False, float_format="%.10g"))
+    write_frame_csv(csv_path, result.frame)
     write_json(out_dir / f"{stem}{suffix}.json", {
         "scenario": result.scenario, "controller": result.controller, "complete": result.complete,
         "error": result.error, "rows": len(result.frame), "units": result.frame.attrs.get("units", {}),

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from .master import DIST, ClosedLoop
+from .master import DIST, ClosedLoop, RunResult
 from .metrics import compute_metrics
 from .scenarios import Scenario, Sweep
 from .errors import InputError
@@ -83,9 +83,21 @@ def _init_worker(dist: Path) -> None:
     _worker_loop = ClosedLoop(dist)
 
 
+def worker_pool(jobs: int | None = None, dist: Path = DIST) -> ProcessPoolExecutor:
+    """A process pool whose workers each hold one ClosedLoop (FMUs loaded once per worker), for run_sweep and
+    run_in_worker."""
+    return ProcessPoolExecutor(max_workers=jobs or os.cpu_count() or 1, initializer=_init_worker, initargs=(dist,))
+
+
+def run_in_worker(args: tuple[Scenario, str, dict, dict]) -> RunResult:
+    """One complete run (scenario, controller, plant parameters, controller parameters) in a pool worker."""
+    scenario, controller, params, controller_params = args
+    return _worker_loop.run(scenario, controller, plant_params=params, controller_params=controller_params)
+
+
 def _run_one(args: tuple[Scenario, str, dict, dict]) -> tuple[dict, np.ndarray, np.ndarray, bool]:
     scenario, controller, params, controller_params = args
-    result = _worker_loop.run(scenario, controller, plant_params=params, controller_params=controller_params)
+    result = run_in_worker(args)
     n = len(scenario.times())
     x = np.full(n, np.nan)
     u = np.full(n, np.nan)
@@ -97,9 +109,9 @@ def _run_one(args: tuple[Scenario, str, dict, dict]) -> tuple[dict, np.ndarray, 
 
 def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed: int | None = None,
               jobs: int | None = None, dist: Path = DIST, progress: bool = True,
-              controller_params: dict | None = None) -> SweepResult:
-    """Run the scenario's sweep (runs/seed override the file's) for one controller, in parallel; run 0 of the
-    envelope is the nominal plant."""
+              controller_params: dict | None = None, pool: ProcessPoolExecutor | None = None) -> SweepResult:
+    """Run the scenario's sweep (runs/seed override the file's) for one controller, in parallel (in `pool` if
+    given, else in a pool of its own); run 0 of the envelope is the nominal plant."""
     if scenario.sweep is None:
         raise InputError(f"{scenario.path}: no [sweep] table")
     sweep = scenario.sweep
@@ -110,10 +122,15 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     jobs = jobs or os.cpu_count() or 1
     cp = dict(controller_params or {})
     tasks = [(scenario, controller, {}, cp)] + [(scenario, controller, d, cp) for d in draws]
-    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(dist,)) as pool:
+    own_pool = pool is None
+    pool = worker_pool(jobs, dist) if own_pool else pool
+    try:
         outcomes = list(tqdm(pool.map(_run_one, tasks, chunksize=max(1, len(tasks) // (4 * jobs))),
                              total=len(tasks), desc=f"sweep {scenario.name} {controller}", disable=not progress,
                              leave=False))
+    finally:
+        if own_pool:
+            pool.shutdown()
     times = scenario.times()
     x_ref, _, _ = scenario.reference_signals(times)
     nominal_x = outcomes[0][1]

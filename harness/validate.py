@@ -17,11 +17,11 @@ import pandas as pd
 
 from . import acceptance
 from .figures import paper_layout, sweep_envelope
-from .master import ClosedLoop, RunResult
+from .master import RunResult
 from .metrics import compute_metrics
 from .results import atomic_write, write_json, write_run
 from .scenarios import PAPER_SCENARIOS, load_scenario
-from .sweep import SweepResult, run_sweep
+from .sweep import SweepResult, run_in_worker, run_sweep, worker_pool
 
 #: Controller parameter sets. "literal" is the paper's Section III-C design as printed. "boundary_layer" is the
 #: well-posed variant found in this reproduction: a boundary layer phi_bl = 50 m/s2 on u_sw, and the same width in
@@ -47,36 +47,42 @@ class Validation:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def _run_all(stage: Path, val: Validation) -> None:
-    with ClosedLoop() as loop:
-        for name in PAPER_SCENARIOS:
-            scenario = load_scenario(name)
-            for variant, params in VARIANTS.items():
-                if name == "free_motion_fine" and variant != "literal":
-                    continue
-                frames = {}
-                for controller in ("smc", "fsmc"):
-                    result: RunResult = loop.run(scenario, controller, controller_params=params)
-                    key = (name, variant, controller)
-                    metrics = compute_metrics(result.frame) if result.complete else {}
-                    write_run(stage / "runs", result, metrics, stem=f"{name}_{variant}_{controller}")
-                    if not result.complete:
-                        val.incomplete.append(f"{name}/{variant}/{controller}: {result.error}")
-                        continue
-                    val.metrics[key] = metrics
-                    val.frames[key] = result.frame
-                    frames[controller.upper()] = result.frame
-                if frames:
-                    paper_layout(frames, f"{scenario.title} ({variant.replace('_', ' ')})",
-                                 stage / "figures" / f"{name}_{variant}.png")
+def _run_all(stage: Path, val: Validation, pool) -> None:
+    """Every paper scenario for both controllers and every parameter set, in the worker pool."""
+    keys, futures = [], []
+    for name in PAPER_SCENARIOS:
+        scenario = load_scenario(name)
+        for variant, params in VARIANTS.items():
+            if name == "free_motion_fine" and variant != "literal":
+                continue
+            for controller in ("smc", "fsmc"):
+                keys.append((name, variant, controller))
+                futures.append(pool.submit(run_in_worker, (scenario, controller, {}, params)))
+    for key, future in zip(keys, futures):
+        name, variant, controller = key
+        result: RunResult = future.result()
+        metrics = compute_metrics(result.frame) if result.complete else {}
+        write_run(stage / "runs", result, metrics, stem=f"{name}_{variant}_{controller}")
+        if not result.complete:
+            val.incomplete.append(f"{name}/{variant}/{controller}: {result.error}")
+            continue
+        val.metrics[key] = metrics
+        val.frames[key] = result.frame
+    for name in PAPER_SCENARIOS:
+        for variant in VARIANTS:
+            frames = {c.upper(): val.frames[(name, variant, c)] for c in ("smc", "fsmc")
+                      if (name, variant, c) in val.frames}
+            if frames:
+                paper_layout(frames, f"{load_scenario(name).title} ({variant.replace('_', ' ')})",
+                             stage / "figures" / f"{name}_{variant}.png")
 
 
-def _run_sweeps(stage: Path, val: Validation, runs: int | None, jobs: int | None) -> None:
+def _run_sweeps(stage: Path, val: Validation, runs: int | None, jobs: int | None, pool) -> None:
     scenario = load_scenario(SWEEP_SCENARIO)
     for variant, params in VARIANTS.items():
         results = []
         for controller in ("smc", "fsmc"):
-            res = run_sweep(scenario, controller, runs=runs, jobs=jobs, controller_params=params)
+            res = run_sweep(scenario, controller, runs=runs, jobs=jobs, controller_params=params, pool=pool)
             val.sweeps[(variant, controller)] = res
             results.append(res)
             stem = f"sweep_{scenario.name}_{variant}_{controller}"
@@ -110,11 +116,12 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None) -> int
     val = Validation()
     try:
         start = time.perf_counter()
-        _run_all(stage, val)
-        val.timings["scenarios"] = time.perf_counter() - start
-        mark = time.perf_counter()
-        _run_sweeps(stage, val, runs, jobs)
-        val.timings["sweeps"] = time.perf_counter() - mark
+        with worker_pool(jobs) as pool:
+            _run_all(stage, val, pool)
+            val.timings["scenarios"] = time.perf_counter() - start
+            mark = time.perf_counter()
+            _run_sweeps(stage, val, runs, jobs, pool)
+            val.timings["sweeps"] = time.perf_counter() - mark
         mark = time.perf_counter()
         val.checks = acceptance.run_checks(val.frames)
         val.timings["checks"] = time.perf_counter() - mark

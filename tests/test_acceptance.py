@@ -72,7 +72,7 @@ def test_failed_validation_leaves_out_untouched(tmp_path: Path, monkeypatch: pyt
     out.mkdir()
     (out / "report.md").write_text("earlier good report")
 
-    def broken(stage: Path, val) -> None:
+    def broken(stage: Path, *args: object) -> None:
         (stage / "runs").mkdir()
         (stage / "runs" / "partial.csv").write_text("time\n0\n")
         raise RuntimeError("simulated failure mid-validation")

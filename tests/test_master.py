@@ -21,13 +21,21 @@ class FakeFmu:
         self.names = names
         self.values = {n: 0.0 for n in names}
         self.step, self.outputs, self.log = step, outputs, []
-        self.component = object()
+        self.component = self.handle = object()
 
     def vr(self, name: str) -> int:
         return self.names.index(name)
 
     def error(self, what: str) -> Exception:
         return RuntimeError(what)
+
+    def fast(self, function: str):
+        """Like Fmu.fast: the arguments come as ctypes objects (sizes and times have .value)."""
+        inner = self.raw(function)
+
+        def call(*args):
+            return inner(*(getattr(a, "value", a) if not hasattr(a, "_length_") else a for a in args))
+        return call
 
     def raw(self, function: str):
         def get_real(c, vrs, n, out):

@@ -44,19 +44,23 @@ static const size_t n_integer_values = N_INTEGER, n_internal_values = N_INTERNAL
  * so an object of another model must be recognised before anything past the tag is read. */
 typedef struct {
     unsigned int magic;
-    char guid[TAG_GUID_LEN]; /* MODEL_GUID, NUL-padded */
+    const void *model;       /* this library's variable table: a cheap identity test for the common case */
+    char guid[TAG_GUID_LEN]; /* MODEL_GUID, NUL-padded: the identity that holds across copies of the library */
 } Tag;
 
 typedef char model_guid_fits_the_tag[sizeof MODEL_GUID <= TAG_GUID_LEN ? 1 : -1];
 
 static void set_tag(Tag *tag, unsigned int magic) {
     tag->magic = magic;
+    tag->model = MODEL_VARIABLES;
     memset(tag->guid, 0, sizeof tag->guid);
     memcpy(tag->guid, MODEL_GUID, sizeof MODEL_GUID - 1);
 }
 
 /* 1 if the tag names this model (the caller has checked the magic). */
-static int tag_is_ours(const Tag *tag) { return strncmp(tag->guid, MODEL_GUID, sizeof tag->guid) == 0; }
+static int tag_is_ours(const Tag *tag) {
+    return tag->model == (const void *)MODEL_VARIABLES || strncmp(tag->guid, MODEL_GUID, sizeof tag->guid) == 0;
+}
 
 /* A snapshot of everything that determines the continuation: values only, no pointers. */
 typedef struct {
@@ -78,6 +82,7 @@ typedef struct {
     double stop_time;
     int stop_defined;
     int outputs_dirty;
+    const VarInfo *nonfinite; /* the first non-finite output of the last output calculation, or NULL */
     ModelData data;
 } Instance;
 
@@ -251,17 +256,21 @@ static fmi2Status check_set(Instance *inst, const char *fn, VarType type, const 
 static fmi2Status set_values(Instance *inst, const char *fn, VarType type, const fmi2ValueReference vr[], size_t nvr,
                              const fmi2Real real_value[], const fmi2Integer int_value[]) {
     size_t k;
+    int parameters = 0;
     ModelData before;
     char msg[MODEL_MSG_LEN];
     fmi2Status status = check_set(inst, fn, type, vr, nvr, real_value, int_value);
     if (status != fmi2OK) return status;
-    before = inst->data;
+    for (k = 0; k < nvr; k++) parameters |= lookup(vr[k])->causality == CAUS_PARAMETER;
+    /* a tunable parameter set in step mode must pass the model's checks, else the call is undone */
+    parameters = parameters && inst->mode == MODE_STEP_COMPLETE;
+    if (parameters) before = inst->data;
     for (k = 0; k < nvr; k++) {
         const VarInfo *var = lookup(vr[k]);
         if (type == VT_REAL) inst->data.real[var->index] = real_value[k];
         else inst->data.integer[var->index] = int_value[k];
     }
-    if (inst->mode == MODE_STEP_COMPLETE && model_validate(&inst->data, msg)) {
+    if (parameters && model_validate(&inst->data, msg)) {
         inst->data = before;
         return fail(inst, "%s: %s", fn, msg);
     }
@@ -272,22 +281,23 @@ static fmi2Status set_values(Instance *inst, const char *fn, VarType type, const
 /* The first Real output that is NaN or infinite, or NULL. */
 static const VarInfo *nonfinite_output(const Instance *inst) {
     size_t k;
-    for (k = 0; k < N_VARIABLES; k++) {
-        const VarInfo *var = &MODEL_VARIABLES[k];
-        if (var->type == VT_REAL && var->causality == CAUS_OUTPUT && !isfinite(inst->data.real[var->index]))
-            return var;
+    for (k = 0; k < N_REAL_OUTPUTS; k++) {
+        const VarInfo *var = &MODEL_VARIABLES[MODEL_REAL_OUTPUTS[k]];
+        if (!isfinite(inst->data.real[var->index])) return var;
     }
     return NULL;
 }
 
-/* Brings the outputs up to date; returns the first non-finite output (an overflow the caller must report), or NULL. */
+/* Brings the outputs up to date; returns the first non-finite output (an overflow the caller must report), or NULL.
+ * The check runs only when the outputs are recalculated. */
 static const VarInfo *update_outputs(Instance *inst) {
     if (inst->outputs_dirty) {
         if (inst->mode == MODE_INIT || inst->mode == MODE_INSTANTIATED) model_initialize(&inst->data);
         model_calculate_outputs(&inst->data);
         inst->outputs_dirty = 0;
+        inst->nonfinite = nonfinite_output(inst);
     }
-    return nonfinite_output(inst);
+    return inst->nonfinite;
 }
 
 #define NONFINITE_FMT "output %s = %g is not finite (the inputs or parameters overflow the model)"
@@ -426,7 +436,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (model_validate(&inst->data, msg)) return fail(inst, "fmi2ExitInitializationMode: %s", msg);
     model_calculate_outputs(&inst->data);
     inst->outputs_dirty = 0;
-    bad = nonfinite_output(inst);
+    bad = inst->nonfinite = nonfinite_output(inst);
     if (bad != NULL)
         return fail(inst, "fmi2ExitInitializationMode: initial " NONFINITE_FMT, bad->name, inst->data.real[bad->index]);
     inst->mode = MODE_STEP_COMPLETE;

@@ -28,9 +28,12 @@
 
 #define R(name) (data->real[R_##name])
 
-/* Local error control of the integrator: weight_i = ATOL_i + RTOL * |y_i|. */
+/* Local error control of the integrator: weight_i = ATOL_i + RTOL * |y_i|. The v and p_L tolerances are set by
+ * what their errors do to x over a 1 ms step (dx ~ dv h, dx ~ A_p/M dp h^2/2): with these, x stays within about
+ * 1e-10 m of a 1e-13-tolerance solution on a +-0.16 V input alternating every 1 ms (the worst case of the sampled
+ * loop: the velocity crosses the friction knee at every step), and within 1e-11 m on smooth inputs. */
 #define RTOL 1e-9
-static const double ATOL[3] = {1e-12 /* x [m] */, 1e-10 /* v [m/s] */, 1e-2 /* p_L [Pa] */};
+static const double ATOL[3] = {1e-12 /* x [m] */, 3e-9 /* v [m/s] */, 1e-1 /* p_L [Pa] */};
 #ifndef MAX_SUBSTEPS /* work limit of one communication step; the fuzz build lowers it to keep each input fast */
 #define MAX_SUBSTEPS 100000000L
 #endif
@@ -153,6 +156,7 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
     const double t_end = t + h, h_min = 1e-14 * fmax(1.0, fabs(t_end));
     double y[3], y_new[3], k1[3], k7[3];
     double time = t, h_sub = fmin(fmax(data->internal[S_h_sub], 1e-9), h);
+    double err_accepted = 1e-4; /* error of the last accepted substep (PI control) */
     long substeps = 0;
     int contact, i;
     y[0] = R(x);
@@ -165,8 +169,11 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
         const double remaining = t_end - time;
         const double h_try = remaining <= 1.01 * h_sub ? remaining : h_sub;
         const double err = dopri_step(&k, contact, y, k1, h_try, y_new, k7);
-        /* elementary step-size controller, exponent 1/5 for the 4th-order error estimate */
-        const double factor = err == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2)));
+        /* PI step-size control of DOPRI5 (Hairer, Norsett, Wanner, Solving ODEs I, II.4): exponent 0.17 on this
+         * error, 0.04 on the last accepted one; growth at most 10x, shrinking at most 5x per trial */
+        const double err_now = pow(fmax(err, 1e-10), 0.17);
+        const double factor = err > 1.0 ? 0.9 / fmin(5.0, err_now)
+                                        : fmin(10.0, fmax(0.2, 0.9 * pow(err_accepted, 0.04) / err_now));
         if (++substeps > MAX_SUBSTEPS) {
             snprintf(msg, MODEL_MSG_LEN, "more than %ld integrator substeps in one step of %g s", MAX_SUBSTEPS, h);
             return 1;
@@ -180,6 +187,7 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
             }
             continue;
         }
+        err_accepted = fmax(err, 1e-4);
         time = h_try == remaining ? t_end : time + h_try;
         for (i = 0; i < 3; i++) y[i] = y_new[i];
         if (h_try < remaining || factor < 1.0) h_sub = h_try * factor; /* keep the proposal across a short last step */
