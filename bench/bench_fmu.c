@@ -4,11 +4,13 @@
  *
  * Prints one JSON object: controller_ns_per_update (fmi2SetReal of the six inputs + fmi2GetReal of u +
  * fmi2DoStep, per update) and plant_us_per_step (fmi2SetReal of u + fmi2DoStep at h = 1 ms + fmi2GetReal of the
- * four outputs, per step, with u alternating +-0.16 V every step: the chattering worst case of the closed loop).
+ * four outputs, per step, with u alternating +-0.16 V every step: the chattering worst case of the closed loop),
+ * and plant_smooth_us_per_step, the same with u = 0.4 sin(2 pi 2 t) V.
  * Each figure is the median of REPEATS timed repetitions; min and max are printed too.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -78,7 +80,8 @@ int main(int argc, char **argv) {
     Api ctrl, plant;
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     const fmi2ValueReference c_in[6] = {1, 2, 3, 4, 5, 6}, c_u = 10, p_u = 1, p_out[4] = {10, 11, 12, 13};
-    double ctrl_ns[REPEATS], plant_us[REPEATS], sink = 0.0;
+    double ctrl_ns[REPEATS], plant_us[REPEATS], smooth_us[REPEATS], sink = 0.0;
+    int smooth;
     const long n_updates = 1000000, n_steps = 20000;
     int r;
     if (argc != 5) { fprintf(stderr, "usage: %s CONTROLLER_SO GUID PLANT_SO GUID\n", argv[0]); return 2; }
@@ -97,24 +100,30 @@ int main(int argc, char **argv) {
         ctrl_ns[r] = (now() - t0) / (double)n_updates * 1e9;
         ctrl.free_instance(c);
     }
-    for (r = 0; r < REPEATS; r++) {
-        fmi2Component p = start(&plant, argv[4], &cb);
-        double out[4], t0;
-        long k;
-        t0 = now();
-        for (k = 0; k < n_steps; k++) {
-            const double u = (k & 1) ? 0.16 : -0.16;
-            if (plant.set_real(p, &p_u, 1, &u) != fmi2OK || plant.do_step(p, 1e-3 * (double)k, 1e-3, fmi2True) != fmi2OK ||
-                plant.get_real(p, p_out, 4, out) != fmi2OK) return 1;
-            sink += out[0];
+    for (smooth = 0; smooth < 2; smooth++) {
+        for (r = 0; r < REPEATS; r++) {
+            fmi2Component p = start(&plant, argv[4], &cb);
+            double out[4], t0;
+            long k;
+            t0 = now();
+            for (k = 0; k < n_steps; k++) {
+                const double u = smooth ? 0.4 * sin(2.0 * 3.14159265358979 * 2.0 * 1e-3 * (double)k)
+                                        : ((k & 1) ? 0.16 : -0.16);
+                if (plant.set_real(p, &p_u, 1, &u) != fmi2OK ||
+                    plant.do_step(p, 1e-3 * (double)k, 1e-3, fmi2True) != fmi2OK ||
+                    plant.get_real(p, p_out, 4, out) != fmi2OK) return 1;
+                sink += out[0];
+            }
+            (smooth ? smooth_us : plant_us)[r] = (now() - t0) / (double)n_steps * 1e6;
+            plant.free_instance(p);
         }
-        plant_us[r] = (now() - t0) / (double)n_steps * 1e6;
-        plant.free_instance(p);
     }
     printf("{\n");
     summary("controller_ns_per_update", ctrl_ns);
     printf(",\n");
     summary("plant_us_per_step", plant_us);
+    printf(",\n");
+    summary("plant_smooth_us_per_step", smooth_us);
     printf(",\n  \"checksum\": %.17g\n}\n", sink);
     return 0;
 }

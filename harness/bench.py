@@ -1,9 +1,13 @@
 """`python -m harness bench`: how fast the FMUs and the harness are, measured side by side in one run.
 
+`--json FILE` writes the six medians of JSON_KEYS (and nothing else) to FILE, and the machine and the min/max of
+every figure to FILE's stem + ".details.json".
+
 Figures (each the median of several repetitions, with min and max):
   controller_ns_per_update       C API: fmi2SetReal(6 inputs) + fmi2GetReal(u) + fmi2DoStep of fsmc, per update
   plant_us_per_step              C API: fmi2SetReal(u) + fmi2DoStep(1 ms) + fmi2GetReal(4 outputs), u alternating
                                  +-0.16 V every step (the chattering worst case of the paper's 1 ms loop)
+  plant_smooth_us_per_step       the same with u = 0.4 sin(2 pi 2 t) V (printed; not one of the JSON keys)
   closed_loop_us_per_step        the harness's master loop, both FMUs, 1 ms, 10 s (10,000 steps), literal FSMC
   simulate_fmu_plant_us_per_step fmpy.simulate_fmu driving the plant alone, 1 ms, 10 s, with the closed loop's u
                                  as a tabulated input
@@ -65,7 +69,7 @@ def c_benchmarks(work: Path) -> dict[str, dict[str, float]]:
             libs[ident + "_guid"] = text.split('guid="', 1)[1].split('"', 1)[0]
     exe = work / "bench_fmu"
     cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", f"-I{ROOT / 'fmu_src' / 'include'}",
-           str(BENCH_SOURCE), "-o", str(exe), "-ldl"]
+           str(BENCH_SOURCE), "-o", str(exe), "-ldl", "-lm"]
     build = subprocess.run(cmd, capture_output=True, text=True)
     if build.returncode != 0:
         raise HarnessError(f"compiling {BENCH_SOURCE.name} failed:\n{build.stderr}")
@@ -146,8 +150,9 @@ def run_bench(json_path: Path | None = None, repeats: int = 5, with_validate: bo
     results["validate_suite_s"] = validate_suite() if with_validate else None
     loop = results["closed_loop_us_per_step"]["median"]
     print(f"machine: {machine()}")
+    rows = (*JSON_KEYS[:5], "plant_smooth_us_per_step", JSON_KEYS[5])
     print(f"{'benchmark':34s} {'median':>10s} {'min':>10s} {'max':>10s}  {'vs harness loop':>15s}")
-    for key in JSON_KEYS:
+    for key in rows:
         stat = results.get(key)
         if stat is None:
             print(f"{key:34s} {'n/a':>10s}")
@@ -155,7 +160,8 @@ def run_bench(json_path: Path | None = None, repeats: int = 5, with_validate: bo
         ratio = f"{stat['median'] / loop:15.2f}" if key.startswith("simulate_") else ""
         print(f"{key:34s} {stat['median']:10.4g} {stat['min']:10.4g} {stat['max']:10.4g}  {ratio}")
     medians = {k: (None if results.get(k) is None else results[k]["median"]) for k in JSON_KEYS}
-    if json_path is not None:
+    if json_path is not None:  # exactly the six keys; the machine and min/max go next to it
         from .results import write_json
-        write_json(json_path, {**medians, "machine": machine(), "details": results})
+        write_json(json_path, medians)
+        write_json(json_path.with_name(json_path.stem + ".details.json"), {"machine": machine(), **results})
     return medians
