@@ -50,13 +50,41 @@ class CheckResult:
         return dataclasses.asdict(self)
 
 
+def _reference_module(file_name: str):
+    """A script of reference_data/ loaded by path (the harness does not rely on the working directory)."""
+    name = "fsmc_reference_" + Path(file_name).stem
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REFERENCE / file_name)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
 def load_oracle_module():
     """reference_data/oracle.py as a module (it is a script, not a package)."""
-    spec = importlib.util.spec_from_file_location("fsmc_oracle", REFERENCE / "oracle.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return _reference_module("oracle.py")
+
+
+def compare_digitized(frames: dict[tuple[str, str, str], pd.DataFrame],
+                      directory: Path = REFERENCE / "digitized") -> list[str]:
+    """Every digitized trace found in `directory` against the literal run of its figure's scenario and controller,
+    by the same band comparison as the oracle and ideal-sliding references; one line per trace (informational:
+    a figure read off by hand is not a numerical reference)."""
+    traces = _reference_module("digitized_loader.py").load_directory(directory)
+    if not traces:
+        return [f"no digitized traces in {directory.relative_to(ROOT) if directory.is_relative_to(ROOT) else directory}"
+                " (none are shipped: the paper's figures were not available)"]
+    notes = []
+    for (figure, panel, signal), trace in sorted(traces.items()):
+        frame = frames.get((trace.scenario, "literal", trace.controller))
+        if frame is None:
+            notes.append(f"{figure} {panel} {signal}: run {trace.scenario}/{trace.controller} not available")
+            continue
+        y = frame["x"] - frame["x_ref"] if signal == "e" else frame[signal]
+        band = compare_signal(frame["time"], y, trace.time, trace.value)
+        notes.append(f"{figure} ({trace.scenario}, {trace.controller}) {panel} {signal}: {band.summary()}")
+    return notes
 
 
 def _case(stem: str) -> tuple[str, str, float]:

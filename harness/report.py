@@ -169,6 +169,8 @@ def render_report(val: "Validation") -> str:
     for check in val.checks:
         for note in check.notes:
             lines.append(f"- {check.name}: {note}")
+    lines += ["", "Digitized figure traces (`reference_data/digitized/`, same band comparison):", ""]
+    lines += [f"- {note}" for note in val.digitized]
     lines += ["", "## Claims of the paper", "",
               "Each claim quoted from the paper, turned into a predicate on the metrics "
               "(`reference_data/claims.toml`), and evaluated per setting. A claim that does not hold is reported "

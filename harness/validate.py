@@ -44,6 +44,7 @@ class Validation:
     sweeps: dict[tuple[str, str], SweepResult] = field(default_factory=dict)               # (variant, ctl)
     checks: list[acceptance.CheckResult] = field(default_factory=list)
     claims: list = field(default_factory=list)
+    digitized: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -124,6 +125,7 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None) -> int
             val.timings["sweeps"] = time.perf_counter() - mark
         mark = time.perf_counter()
         val.checks = acceptance.run_checks(val.frames)
+        val.digitized = acceptance.compare_digitized(val.frames)
         val.timings["checks"] = time.perf_counter() - mark
         val.claims = evaluate_all(val)
         val.timings["total"] = time.perf_counter() - start
@@ -131,6 +133,7 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None) -> int
         write_json(stage / "summary.json", {
             "checks": [c.as_dict() for c in val.checks],
             "claims": [c.as_dict() for c in val.claims],
+            "digitized": val.digitized,
             "incomplete_runs": val.incomplete,
             "timings_s": val.timings,
         })

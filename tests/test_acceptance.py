@@ -94,3 +94,20 @@ def test_incomplete_run_is_marked_and_keeps_the_good_one(tmp_path: Path) -> None
     assert (tmp_path / "s_smc.csv").read_text().splitlines() == ["time,x", "0,1", "1,2"]
     assert '"complete": false' in (tmp_path / "s_smc.incomplete.json").read_text()
     assert "fmi2DoStep failed" in (tmp_path / "s_smc.incomplete.json").read_text()
+
+
+def test_digitized_traces_go_through_the_band_comparison(tmp_path: Path) -> None:
+    """A synthetic digitized file (not from the paper) is compared with the run of its figure's scenario."""
+    with ClosedLoop() as loop:
+        frame = loop.run(dataclasses.replace(load_scenario("free_motion"), duration=0.5), "smc").frame
+    frames = {("free_motion", "literal", "smc"): frame}
+    assert "no digitized traces" in acceptance.compare_digitized(frames, tmp_path)[0]
+    rows = [f"Fig. 3,position,x,mm,{t},{1000 * x},synthetic" for t, x in zip(frame["time"][::50], frame["x"][::50])]
+    (tmp_path / "synthetic.csv").write_text("figure,panel,signal,unit,time,value,digitizing_tool\n"
+                                            + "\n".join(rows) + "\n")
+    notes = acceptance.compare_digitized(frames, tmp_path)
+    assert len(notes) == 1 and "Fig. 3" in notes[0] and "PASS" in notes[0]
+    shifted = [f"Fig. 3,position,x,mm,{t},{1000 * x + 30},synthetic" for t, x in zip(frame["time"][::50], frame["x"][::50])]
+    (tmp_path / "synthetic.csv").write_text("figure,panel,signal,unit,time,value,digitizing_tool\n"
+                                            + "\n".join(shifted) + "\n")
+    assert "FAIL" in acceptance.compare_digitized(frames, tmp_path)[0]
