@@ -115,7 +115,8 @@ def render_report(val: "Validation") -> str:
         f"- Claims: of {len(val.claims)} claims, {len(reproduced)} reproduce with the literal design at the "
         f"paper's sample periods, {len(other)} only with other parameters (boundary layer, or a 10 us sample "
         f"period), {len(nowhere)} nowhere, and {len(untested)} are not testable from the runs; see the claims "
-        "table for which and with what numbers.",
+        "table for which and with what numbers."
+        + (" Reproduced with other parameters only: " + ", ".join(f"`{c.id}`" for c in other) + "." if other else ""),
         *_limit_cycle_text(val),
         "- What to do with this: with the printed constants the law is a high-gain relay (b_hat ~ 2.1e5, so "
         "tanh(b_hat s / 100) switches within |s| ~ 5e-4 m/s2), and its sampled-data behaviour is set by the "
@@ -175,6 +176,7 @@ def render_report(val: "Validation") -> str:
               "Each claim quoted from the paper, turned into a predicate on the metrics "
               "(`reference_data/claims.toml`), and evaluated per setting. A claim that does not hold is reported "
               "as not reproduced with its numbers; that is a result, not a test failure.", ""]
+    lines += [f"- `{c.id}`: **{c.verdict}**" for c in val.claims] + [""]
     lines += _claims_table(val)
     if val.incomplete:
         lines += ["", "## Incomplete runs", ""] + [f"- {item}" for item in val.incomplete]

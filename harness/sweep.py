@@ -126,7 +126,7 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     pool = worker_pool(jobs, dist) if own_pool else pool
     try:
         outcomes = list(tqdm(pool.map(_run_one, tasks, chunksize=max(1, len(tasks) // (4 * jobs))),
-                             total=len(tasks), desc=f"sweep {scenario.name} {controller}", disable=not progress,
+                             total=len(tasks), desc=f"sweep {scenario.name} {controller}", disable=None if progress else True,
                              leave=False))
     finally:
         if own_pool:
