@@ -27,6 +27,7 @@
 #include <time.h>
 
 #include "fmi2FunctionTypes.h"
+#include "state_format.h"
 
 /* ============================================================================================ checks */
 
@@ -469,16 +470,6 @@ static size_t ser_size(const Model *m) {
     return SER_HEADER + 8u * n_of_type(m, "Real") + 4u * n_of_type(m, "Integer") + 8u * m->n_internal + 4u;
 }
 
-static uint32_t crc32_ieee(const unsigned char *p, size_t n) {
-    uint32_t crc = 0xFFFFFFFFu;
-    size_t k;
-    int bit;
-    for (k = 0; k < n; k++) {
-        crc ^= p[k];
-        for (bit = 0; bit < 8; bit++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
-    }
-    return ~crc;
-}
 
 static void put_u32(unsigned char *p, uint32_t v) {
     int k;

@@ -31,6 +31,7 @@
 
 #define MODEL_VARS_DEFINE_TABLES
 #include "fmu_glue.h"
+#include "state_format.h"
 
 #define N_SLOTS 2
 #define N_STATES 4
@@ -209,16 +210,6 @@ static void end(Slot *s, fmi2Status st) {
     s->log.expect_fn = NULL;
 }
 
-static uint32_t crc32_ieee(const unsigned char *p, size_t n) {
-    uint32_t crc = 0xFFFFFFFFu;
-    size_t k;
-    int bit;
-    for (k = 0; k < n; k++) {
-        crc ^= p[k];
-        for (bit = 0; bit < 8; bit++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
-    }
-    return ~crc;
-}
 
 static double time_in(const unsigned char *b, size_t n) {
     uint64_t bits = 0;
