@@ -5,6 +5,7 @@
 #   clang                   the libFuzzer targets
 #   libclang-rt-<N>-dev     libFuzzer and clang's ASan/UBSan runtimes (Debian 12 ships them apart from clang)
 #   valgrind                the memory-error run of the robustness program
+#   cmake                   fmpy's rebuild of an FMU from its sources (tests/test_source_rebuild.py)
 # Run as root (CI and the developer machines are), or with sudo available.
 set -euo pipefail
 
@@ -36,6 +37,7 @@ missing=()
 gcc_ok || missing+=(gcc libc6-dev)
 have clang || missing+=(clang)
 have valgrind || missing+=(valgrind)
+have cmake || missing+=(cmake)  # fmpy's source-FMU rebuild (tests/test_source_rebuild.py)
 [ ${#missing[@]} -eq 0 ] || install "${missing[@]}"
 if ! fuzzer_ok; then
     install "libclang-rt-$(clang -dumpversion | cut -d. -f1)-dev"
