@@ -29,6 +29,20 @@ def _save(fig: plt.Figure, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _finish(fig: plt.Figure, axes, ylabels: tuple[str, ...], title: str, path: Path) -> None:
+    """Grid, time axis, row labels, legend and title shared by every figure; then save it."""
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    for ax, label in zip(axes[:, 0], ylabels):
+        ax.set_ylabel(label)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 #: Records longer than this are drawn as the min-max band of MAX_POINTS bins (a line per sample would only be
 #: slower to draw and no more visible at the figure's resolution).
 MAX_POINTS = 4000
@@ -57,16 +71,7 @@ def paper_layout(frames: dict[str, pd.DataFrame], title: str, path: Path) -> Non
         axes[0, col].set_title(label)
         _trace(axes[1, col], t, frame["u"], "C1", lw=0.8)
         _trace(axes[2, col], t, frame["p_L"] / 1e6, "C2", lw=0.8)
-        axes[2, col].set_xlabel("time [s]")
-        for ax in axes[:, col]:
-            ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("position [m]")
-    axes[1, 0].set_ylabel("control voltage [V]")
-    axes[2, 0].set_ylabel("differential pressure [MPa]")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    _save(fig, path)
+    _finish(fig, axes, ("position [m]", "control voltage [V]", "differential pressure [MPa]"), title, path)
 
 
 def sweep_envelope(results: list[SweepResult], title: str, path: Path) -> None:
@@ -83,12 +88,4 @@ def sweep_envelope(results: list[SweepResult], title: str, path: Path) -> None:
         axes[0, col].plot(env["time"], env["x_ref"], "k--", lw=1, label="reference")
         axes[0, col].set_title(res.controller.upper())
         axes[1, col].fill_between(env["time"], env["u_min"], env["u_max"], color="C1", alpha=0.4)
-        axes[1, col].set_xlabel("time [s]")
-        for ax in axes[:, col]:
-            ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("position [m]")
-    axes[1, 0].set_ylabel("control voltage [V]")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    _save(fig, path)
+    _finish(fig, axes, ("position [m]", "control voltage [V]"), title, path)
