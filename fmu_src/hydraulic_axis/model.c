@@ -40,6 +40,7 @@ static const double ATOL[3] = {1e-12 /* x [m] */, 3e-9 /* v [m/s] */, 1e-1 /* p_
 
 typedef struct {
     double area, damping, coulomb, stiffness, mass, leakage, stroke, v_scale;
+    double inv_mass, inv_v_scale; /* 1/M and 1/v_s: the derivative multiplies instead of dividing */
     double k_pressure; /* 4 beta / (A_p L) */
     double q_gain;     /* C_d K_v u / sqrt(rho), the orifice flow per sqrt(Pa) */
     double supply, u_sign, f_ext;
@@ -56,6 +57,8 @@ static Coefficients coefficients(const ModelData *data) {
     k.leakage = R(C_ip);
     k.stroke = R(L);
     k.v_scale = R(v_s);
+    k.inv_mass = 1.0 / R(M);
+    k.inv_v_scale = 1.0 / R(v_s);
     k.k_pressure = 4.0 * R(beta) / (R(A_p) * R(L));
     k.q_gain = R(C_d) * R(K_v) * R(u) / sqrt(R(rho));
     k.supply = R(P_s);
@@ -66,9 +69,21 @@ static Coefficients coefficients(const ModelData *data) {
     return k;
 }
 
-/* Net force on the piston. */
+/* tanh(z) = (1 - e^(-2|z|)) / (1 + e^(-2|z|)) with the sign of z, from one exp: within 2.3e-16 of libm's tanh
+ * (absolute; tanh is bounded by 1), and exactly +-1 for |z| > 19.1, where tanh(z) rounds to +-1. In the
+ * chattering worst case the velocity stays inside the friction knee, where libm's tanh took about a quarter of the
+ * step's time; this form costs about half as much. */
+static double smooth_sign(double z) {
+    const double magnitude = fabs(z);
+    double decay;
+    if (magnitude > 19.1) return z > 0.0 ? 1.0 : -1.0;
+    decay = exp(-2.0 * magnitude);
+    return copysign((1.0 - decay) / (1.0 + decay), z);
+}
+
+/* Net force on the piston; the friction term last, so that the terms before it need not wait for the exp. */
 static double net_force(const Coefficients *k, double x, double v, double p) {
-    return k->area * p - k->damping * v - k->coulomb * tanh(v / k->v_scale) - k->stiffness * x - k->f_ext;
+    return k->area * p - k->damping * v - k->stiffness * x - k->f_ext - k->coulomb * smooth_sign(v * k->inv_v_scale);
 }
 
 /* -1 resting on the lower stop, +1 on the upper stop, 0 free. */
@@ -89,12 +104,13 @@ static void derivatives(const Coefficients *k, int contact, const double y[3], d
     const double v = contact ? 0.0 : y[1];
     const double flow = k->q_gain * orifice_root(k, k->supply - k->u_sign * y[2]); /* Q_L */
     dy[0] = v;
-    dy[1] = contact ? 0.0 : net_force(k, y[0], v, y[2]) / k->mass;
+    dy[1] = contact ? 0.0 : net_force(k, y[0], v, y[2]) * k->inv_mass;
     dy[2] = k->k_pressure * (flow - k->area * v - k->leakage * y[2]);
 }
 
-/* One Dormand-Prince 5(4) trial step from y with derivative k1; writes the 5th-order result and returns the scaled
- * RMS error estimate (<= 1 means accept). k7 receives f(y_new) (first-same-as-last). */
+/* One Dormand-Prince 5(4) trial step from y with derivative k1; writes the 5th-order result and returns the square
+ * of the scaled RMS error estimate (<= 1 means accept; HUGE_VAL if not finite). k7 receives f(y_new)
+ * (first-same-as-last). */
 static double dopri_step(const Coefficients *k, int contact, const double y[3], const double k1[3], double h,
                          double y_new[3], double k7[3]) {
     double k2[3], k3[3], k4[3], k5[3], k6[3], tmp[3], err = 0.0;
@@ -123,7 +139,7 @@ static double dopri_step(const Coefficients *k, int contact, const double y[3], 
         const double scale = ATOL[i] + RTOL * fmax(fabs(y[i]), fabs(y_new[i]));
         err += (e / scale) * (e / scale);
     }
-    err = sqrt(err / 3.0);
+    err /= 3.0;
     return isfinite(err) ? err : HUGE_VAL;
 }
 
@@ -156,7 +172,8 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
     const double t_end = t + h, h_min = 1e-14 * fmax(1.0, fabs(t_end));
     double y[3], y_new[3], k1[3], k7[3];
     double time = t, h_sub = fmin(fmax(data->internal[S_h_sub], 1e-9), h);
-    double err_accepted = 1e-4; /* error of the last accepted substep (PI control) */
+    const double log_err_floor = log(1e-4);
+    double log_err_accepted = log_err_floor; /* ln of the error of the last accepted substep (PI control) */
     long substeps = 0;
     int contact, i;
     y[0] = R(x);
@@ -168,17 +185,18 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
     while (time < t_end) {
         const double remaining = t_end - time;
         const double h_try = remaining <= 1.01 * h_sub ? remaining : h_sub;
-        const double err = dopri_step(&k, contact, y, k1, h_try, y_new, k7);
-        /* PI step-size control of DOPRI5 (Hairer, Norsett, Wanner, Solving ODEs I, II.4): exponent 0.17 on this
-         * error, 0.04 on the last accepted one; growth at most 10x, shrinking at most 5x per trial */
-        const double err_now = pow(fmax(err, 1e-10), 0.17);
-        const double factor = err > 1.0 ? 0.9 / fmin(5.0, err_now)
-                                        : fmin(10.0, fmax(0.2, 0.9 * pow(err_accepted, 0.04) / err_now));
+        const double err_squared = dopri_step(&k, contact, y, k1, h_try, y_new, k7);
+        const double log_err = 0.5 * log(fmax(err_squared, 1e-20)); /* ln of the error, floored at 1e-10 */
+        /* PI step-size control of DOPRI5 (Hairer, Norsett, Wanner, Solving ODEs I, II.4): factor 0.9 err^-0.17
+         * err_accepted^0.04, as one exp of logarithms; growth at most 10x, shrinking at most 5x per trial */
+        const double factor = err_squared > 1.0
+                                  ? 0.9 / fmin(5.0, exp(0.17 * log_err))
+                                  : fmin(10.0, fmax(0.2, 0.9 * exp(0.04 * log_err_accepted - 0.17 * log_err)));
         if (++substeps > MAX_SUBSTEPS) {
             snprintf(msg, MODEL_MSG_LEN, "more than %ld integrator substeps in one step of %g s", MAX_SUBSTEPS, h);
             return 1;
         }
-        if (err > 1.0) {
+        if (err_squared > 1.0) {
             h_sub = h_try * factor;
             if (h_sub < h_min) {
                 snprintf(msg, MODEL_MSG_LEN, "integrator step size underflow (%g s) at x = %g, v = %g, p_L = %g",
@@ -187,7 +205,7 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
             }
             continue;
         }
-        err_accepted = fmax(err, 1e-4);
+        log_err_accepted = fmax(log_err, log_err_floor);
         time = h_try == remaining ? t_end : time + h_try;
         for (i = 0; i < 3; i++) y[i] = y_new[i];
         if (h_try < remaining || factor < 1.0) h_sub = h_try * factor; /* keep the proposal across a short last step */
