@@ -14,9 +14,9 @@ The last line names the fewest evaluations per step that met 1e-9 m. This is a s
 adaptive pair works against, not a test and not a timing.
 
 Why there is a floor: the friction F_c tanh(v/v_s) has poles at v = +-i (pi/2) v_s. On this input the velocity
-crosses the knee (|v| < a few v_s) once per step at |dv/dt| of 10 to 30 m/s^2, so the solution has complex-time
-singularities within (pi/2) v_s / |dv/dt|, i.e. 50 to 150 us, of the real axis. Every polynomial (Runge-Kutta)
-step must stay well inside that radius, whatever its order.
+crosses zero once per step at |dv/dt| = 10.5 to 13.2 m/s^2 (measured over these 2 s), so the solution has
+complex-time singularities about (pi/2) v_s / |dv/dt| = 120 to 150 us from the real axis. Every polynomial
+(Runge-Kutta) step must stay well inside that radius, whatever its order.
 """
 from __future__ import annotations
 
