@@ -11,6 +11,7 @@ import pytest
 
 from harness.cli import main
 from harness.study import claim, diagnosis, pareto, rule, run, space
+from harness.study.command import points_for
 
 
 def test_pareto_mask_keeps_exactly_the_non_dominated_points() -> None:
@@ -184,3 +185,14 @@ def test_native_and_python_engines_give_the_same_metrics() -> None:
     assert np.allclose(native["u_hf_power_fraction"], python["u_hf_power_fraction"], rtol=0, atol=1e-12,
                        equal_nan=True)
     assert "M" in native["error"].iloc[3] and "M" in python["error"].iloc[3]
+
+
+@pytest.mark.parametrize("runs", [1, 40, 9999, 10_000, 10_061])
+def test_points_for_gives_the_fewest_points_that_make_at_least_the_runs_asked(runs: int) -> None:
+    """--runs N is a floor: the planned study (references included) has at least N runs, and one design point per
+    variant fewer would have fewer than N (unless one point is already the least)."""
+    variants, cells, plants = 5, 4, 3
+    per_point, refs = cells * plants, len(space.REFERENCES) * cells * plants
+    points = points_for(runs, variants, cells, plants)
+    assert refs + points * variants * per_point >= runs
+    assert points == 1 or refs + (points - 1) * variants * per_point < runs

@@ -138,38 +138,46 @@ static int check_refs(Addressing addr, VarType type, const unsigned int vr[], si
     return 0;
 }
 
-int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[], size_t nvr, const double real[],
-             const int integer[], size_t nvalues, char msg[CORE_MSG_LEN]) {
-    size_t k, j, count, pos;
-    int parameters = 0;
-    ModelData before;
-    if (check_refs(addr, type, vr, nvr, nvalues, msg)) return 1;
-    for (k = 0, pos = 0; k < nvr; k++) { /* validate every element before anything is written */
-        const VarInfo *first = lookup(addr, vr[k], &count);
-        for (j = 0; j < count; j++, pos++) {
-            const VarInfo *var = first + j;
-            double value = type == VT_REAL ? real[pos] : (double)integer[pos];
-            if (!may_set(core, var)) {
-                snprintf(msg, CORE_MSG_LEN, "%s (vr %u) may not be set in state %s", var->name, vr[k],
-                         core_mode_name(addr, core->s.mode));
-                return 1;
-            }
-            if (!isfinite(value)) {
-                snprintf(msg, CORE_MSG_LEN, "%s = %g is not finite", var->name, value);
-                return 1;
-            }
-            if (check_bounds(var, value, msg)) return 1;
-            parameters |= var->causality == CAUS_PARAMETER;
-        }
+/* Checks one element of a set call: settable in this state, finite, within its bounds. */
+static inline int check_settable(const Core *core, Addressing addr, const VarInfo *var, unsigned int vr, double value,
+                          char msg[CORE_MSG_LEN]) {
+    if (!may_set(core, var)) {
+        snprintf(msg, CORE_MSG_LEN, "%s (vr %u) may not be set in state %s", var->name, vr,
+                 core_mode_name(addr, core->s.mode));
+        return 1;
     }
-    /* a tunable parameter set in step mode must pass the model's checks, else the call is undone */
+    if (!isfinite(value)) {
+        snprintf(msg, CORE_MSG_LEN, "%s = %g is not finite", var->name, value);
+        return 1;
+    }
+    return check_bounds(var, value, msg);
+}
+
+/* The variable an FMI 2.0 value reference addresses (one value each), or NULL: the hot path of set and get. */
+static const VarInfo *lookup_fmi2(unsigned int vr) {
+    return vr <= MODEL_MAX_VR && MODEL_VR_TO_VAR[vr] >= 0 ? &MODEL_VARIABLES[MODEL_VR_TO_VAR[vr]] : NULL;
+}
+
+/* Writes the values of a set call that passed its checks; returns nonzero (with the model's message) if a tunable
+ * parameter set in step mode fails the model's checks, in which case the call is undone. */
+static int write_values(Core *core, Addressing addr, VarType type, const unsigned int vr[], size_t nvr,
+                        const double real[], const int integer[], int parameters, char msg[CORE_MSG_LEN]) {
+    size_t k, j, count, pos;
+    ModelData before;
     parameters = parameters && core->s.mode == MODE_STEP_COMPLETE;
     if (parameters) before = core->s.data;
-    for (k = 0, pos = 0; k < nvr; k++) {
-        const VarInfo *first = lookup(addr, vr[k], &count);
-        for (j = 0; j < count; j++, pos++) {
-            if (type == VT_REAL) core->s.data.real[first[j].index] = real[pos];
-            else core->s.data.integer[first[j].index] = integer[pos];
+    if (addr == ADDR_FMI2) {
+        if (type == VT_REAL)
+            for (k = 0; k < nvr; k++) core->s.data.real[lookup_fmi2(vr[k])->index] = real[k];
+        else
+            for (k = 0; k < nvr; k++) core->s.data.integer[lookup_fmi2(vr[k])->index] = integer[k];
+    } else {
+        for (k = 0, pos = 0; k < nvr; k++) {
+            const VarInfo *first = lookup(addr, vr[k], &count);
+            for (j = 0; j < count; j++, pos++) {
+                if (type == VT_REAL) core->s.data.real[first[j].index] = real[pos];
+                else core->s.data.integer[first[j].index] = integer[pos];
+            }
         }
     }
     if (parameters && model_validate(&core->s.data, msg)) {
@@ -178,6 +186,37 @@ int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[],
     }
     if (nvr > 0) core->outputs_dirty = 1;
     return 0;
+}
+
+/* Every element is resolved and checked before anything is written; a value count that does not match the
+ * references is found before a value beyond nvalues would be read. On a bad reference check_refs names it. */
+int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[], size_t nvr, const double real[],
+             const int integer[], size_t nvalues, char msg[CORE_MSG_LEN]) {
+    size_t k, j, count, pos;
+    int parameters = 0;
+    if (addr == ADDR_FMI2) {
+        for (k = 0; k < nvr; k++) {
+            const VarInfo *var = lookup_fmi2(vr[k]);
+            if (var == NULL || var->type != type || nvalues != nvr)
+                return check_refs(addr, type, vr, nvr, nvalues, msg);
+            if (check_settable(core, addr, var, vr[k], type == VT_REAL ? real[k] : (double)integer[k], msg)) return 1;
+            parameters |= var->causality == CAUS_PARAMETER;
+        }
+        return write_values(core, addr, type, vr, nvr, real, integer, parameters, msg);
+    }
+    for (k = 0, pos = 0; k < nvr; k++) {
+        const VarInfo *first = lookup(addr, vr[k], &count);
+        if (first == NULL || first->type != type || pos + count > nvalues)
+            return check_refs(addr, type, vr, nvr, nvalues, msg);
+        for (j = 0; j < count; j++, pos++) {
+            const VarInfo *var = first + j;
+            if (check_settable(core, addr, var, vr[k], type == VT_REAL ? real[pos] : (double)integer[pos], msg))
+                return 1;
+            parameters |= var->causality == CAUS_PARAMETER;
+        }
+    }
+    if (pos != nvalues) return check_refs(addr, type, vr, nvr, nvalues, msg);
+    return write_values(core, addr, type, vr, nvr, real, integer, parameters, msg);
 }
 
 /* The first Real output that is NaN or infinite, or NULL. */
@@ -211,6 +250,19 @@ static int update_outputs(Core *core, const char *prefix, char msg[CORE_MSG_LEN]
 int core_get(Core *core, Addressing addr, VarType type, const unsigned int vr[], size_t nvr, double real[],
              int integer[], size_t nvalues, char msg[CORE_MSG_LEN]) {
     size_t k, j, count, pos;
+    if (addr == ADDR_FMI2) { /* the hot path: one value per reference */
+        for (k = 0; k < nvr; k++) {
+            const VarInfo *var = lookup_fmi2(vr[k]);
+            if (var == NULL || var->type != type || nvalues != nvr)
+                return check_refs(addr, type, vr, nvr, nvalues, msg);
+        }
+        if (update_outputs(core, "", msg)) return 1;
+        if (type == VT_REAL)
+            for (k = 0; k < nvr; k++) real[k] = core->s.data.real[lookup_fmi2(vr[k])->index];
+        else
+            for (k = 0; k < nvr; k++) integer[k] = core->s.data.integer[lookup_fmi2(vr[k])->index];
+        return 0;
+    }
     if (check_refs(addr, type, vr, nvr, nvalues, msg)) return 1;
     if (update_outputs(core, "", msg)) return 1;
     for (k = 0, pos = 0; k < nvr; k++) {

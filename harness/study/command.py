@@ -35,10 +35,11 @@ def _choices(text: str, allowed: list[str] | tuple[str, ...], option: str) -> li
 
 
 def points_for(runs: int, variants: int, cells: int, plants: int) -> int:
-    """Design points per variant so that the study makes about `runs` runs including the references."""
+    """The fewest design points per variant with which the study makes at least `runs` runs, the references
+    included (one point per variant at the least)."""
     per_point = cells * plants
     refs = len(space.REFERENCES) * per_point
-    return max(1, (runs - refs) // (variants * per_point))
+    return max(1, -(-(runs - refs) // (variants * per_point)))
 
 
 def explore(args: argparse.Namespace) -> int:

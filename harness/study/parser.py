@@ -24,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], in
     p = sub.add_parser("study", help="design-space study of SMC and FSMC (Pareto fronts), the sampling rule's check, "
                                      "the +-30 %% sweep diagnosis")
     p.add_argument("--part", choices=["explore", "rule-check", "diagnosis"], default="explore")
-    p.add_argument("--runs", type=positive_int, default=DEFAULT_RUNS, help="approximate total runs of the study "
+    p.add_argument("--runs", type=positive_int, default=DEFAULT_RUNS, help="the least total runs of the study "
                    f"(default {DEFAULT_RUNS}); the design points per variant follow from it")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED)
     p.add_argument("--draws", type=int, default=2, help="sweep draws per design point besides the nominal plant")
