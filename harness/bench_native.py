@@ -13,7 +13,9 @@ Figures (each over `repeats` repetitions: median, min, max):
   fmpy_ssp_runs_per_s       the same runs through fmpy.ssp.simulate_ssp of dist/excavator_axis.ssp (the FSMC
                             parameter set with the same overrides), in a process pool of the same cores
   dask_speedup_2_workers    wall time of a batch of the same runs (DASK_RUNS runs in chunks of CHUNK) on a
-                            LocalCluster with 1 worker over that with 2 workers (processes, one thread each)
+                            LocalCluster with 1 worker over that with 2 workers (processes, one thread each), both
+                            with harness.distributed.BATCH_DASK_CONFIG; the same ratio with Dask's default settings
+                            is kept beside it (`default_config`)
 """
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ BOUNDARY_LAYER = {"phi_bl": 50.0, "sigma_phi": 50.0 * B_HAT}
 LOOP_SECONDS = 10.0
 BATCH_RUNS = 200
 SSP_RUNS_PER_CORE = 3
-DASK_RUNS = 1000
+DASK_RUNS = 2000
 CHUNK = 100
 
 
@@ -141,29 +143,42 @@ def fmpy_ssp(repeats: int) -> dict | None:
     return _stats(samples)
 
 
-def dask_speedup(repeats: int) -> dict | None:
-    """dask_speedup_2_workers (see the module docstring), or None if distributed is not installed."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        return None
+def _dask_ratio(repeats: int, config: dict) -> dict:
+    """The 1-worker / 2-worker wall-time ratio of the DASK_RUNS batch on two LocalClusters started under `config`,
+    alternated `repeats` times (so that a change of the machine's load hits both alike)."""
+    import dask
+    from distributed import Client, LocalCluster
+
     from .distributed import run_chunks
 
     scenario, sets = load_scenario("free_motion"), _batch_sets(DASK_RUNS)
     walls: dict[int, list[float]] = {1: [], 2: []}
-    with LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=":0") as one, \
+    with dask.config.set(config), \
+            LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=":0") as one, \
             LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as two, \
             Client(one) as client_one, Client(two) as client_two:
         clients = {1: client_one, 2: client_two}
         for workers, client in clients.items():
             run_chunks(scenario, "fsmc", sets[:2 * workers], chunk_size=1, scheduler=client)  # warm-up
-        for _ in range(repeats):  # alternated, so that a change of the machine's load hits both alike
+        for _ in range(repeats):
             for workers, client in clients.items():
                 start = time.perf_counter()
                 run_chunks(scenario, "fsmc", sets, chunk_size=CHUNK, scheduler=client)
                 walls[workers].append(time.perf_counter() - start)
     ratios = [a / b for a, b in zip(walls[1], walls[2])]
     return {**_stats(ratios), "wall_1_worker_s": _stats(walls[1]), "wall_2_workers_s": _stats(walls[2])}
+
+
+def dask_speedup(repeats: int) -> dict | None:
+    """dask_speedup_2_workers (see the module docstring), or None if distributed is not installed."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return None
+    from .distributed import BATCH_DASK_CONFIG
+
+    return {**_dask_ratio(repeats, BATCH_DASK_CONFIG), "config": BATCH_DASK_CONFIG,
+            "default_config": _dask_ratio(repeats, {})}
 
 
 def native_benchmarks(repeats: int) -> dict[str, dict | None]:
@@ -187,4 +202,9 @@ def print_table(results: dict[str, dict | None]) -> None:
     runs, ssp = results.get("batch_runs_per_s"), results.get("fmpy_ssp_runs_per_s")
     if runs and ssp:
         print(f"  batch / fmpy ssp: {runs['median'] / ssp['median']:.1f}x (target >= 30)")
+    dask = results.get("dask_speedup_2_workers")
+    if dask:
+        default = dask["default_config"]
+        print(f"  dask 2 workers / 1 worker: {dask['median']:.3f} (target >= 1.7; with Dask's default settings "
+              f"{default['median']:.3f}, {default['min']:.3f} - {default['max']:.3f})")
 

@@ -37,6 +37,21 @@ from .scenarios import Scenario
 CHUNK_SIZE = 200
 PLUGIN_NAME = "harness-fmu-files"
 
+#: Dask settings for a cluster that does nothing but these batches, used by `bench` for its LocalClusters and
+#: recommended for the workers of a --scheduler cluster (in their Dask config): every scheduler, nanny and worker
+#: process otherwise wakes every 20 ms (the event loop's tick monitor), samples the running task's stack every
+#: 10 ms (the statistical profiler) and polls memory every 100 ms. Each chunk runs a few hundred ms of C and
+#: reports once, so these checks only take CPU from the runs; on a machine with as many cores as workers they
+#: take it from the workers themselves (bench measures both configurations).
+BATCH_DASK_CONFIG = {
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.profile.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.work-stealing-interval": "1s",
+}
+
 
 class Interrupted(HarnessError):
     """The batch stopped before every chunk was done; the finished chunks are kept for a resume."""
