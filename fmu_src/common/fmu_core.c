@@ -138,8 +138,17 @@ static int check_refs(Addressing addr, VarType type, const unsigned int vr[], si
     return 0;
 }
 
-/* Checks one element of a set call: settable in this state, finite, within its bounds. */
-static inline int check_settable(const Core *core, Addressing addr, const VarInfo *var, unsigned int vr, double value,
+/* 1 if value is finite and within var's bounds: the test of check_bounds and the finiteness check of
+ * check_settable without their messages, for the hot path */
+static int in_range(const VarInfo *var, double value) {
+    return isfinite(value) &&
+           (!var->has_min || value > var->min || (value == var->min && !var->min_exclusive)) &&
+           (!var->has_max || value < var->max || (value == var->max && !var->max_exclusive));
+}
+
+/* Checks one element of a set call: settable in this state, finite, within its bounds; the message names what is
+ * wrong. */
+static int check_settable(const Core *core, Addressing addr, const VarInfo *var, unsigned int vr, double value,
                           char msg[CORE_MSG_LEN]) {
     if (!may_set(core, var)) {
         snprintf(msg, CORE_MSG_LEN, "%s (vr %u) may not be set in state %s", var->name, vr,
@@ -199,7 +208,9 @@ int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[],
             const VarInfo *var = lookup_fmi2(vr[k]);
             if (var == NULL || var->type != type || nvalues != nvr)
                 return check_refs(addr, type, vr, nvr, nvalues, msg);
-            if (check_settable(core, addr, var, vr[k], type == VT_REAL ? real[k] : (double)integer[k], msg)) return 1;
+            const double value = type == VT_REAL ? real[k] : (double)integer[k];
+            if (!(may_set(core, var) && in_range(var, value)) && check_settable(core, addr, var, vr[k], value, msg))
+                return 1;
             parameters |= var->causality == CAUS_PARAMETER;
         }
         return write_values(core, addr, type, vr, nvr, real, integer, parameters, msg);
@@ -210,7 +221,8 @@ int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[],
             return check_refs(addr, type, vr, nvr, nvalues, msg);
         for (j = 0; j < count; j++, pos++) {
             const VarInfo *var = first + j;
-            if (check_settable(core, addr, var, vr[k], type == VT_REAL ? real[pos] : (double)integer[pos], msg))
+            const double value = type == VT_REAL ? real[pos] : (double)integer[pos];
+            if (!(may_set(core, var) && in_range(var, value)) && check_settable(core, addr, var, vr[k], value, msg))
                 return 1;
             parameters |= var->causality == CAUS_PARAMETER;
         }
