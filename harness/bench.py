@@ -16,7 +16,9 @@ Figures (each the median of several repetitions, with min and max):
 
 Ratio convention (the same in the printed table, in FILE's stem + ".details.json" under "ratios", and in the
 README): the harness loop's time per step divided by the other figure's, closed_loop / simulate_fmu_plant and
-closed_loop / simulate_ssp (below 1: the harness loop is faster).
+closed_loop / simulate_ssp (below 1: the harness loop is faster). The three are measured in alternated rounds
+(one run of each per round) and the ratio is the median of the rounds' ratios, so that a change of the machine's
+speed between figures does not enter it.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -88,49 +91,66 @@ def c_benchmarks(work: Path) -> dict[str, dict[str, float]]:
             for k, v in data.items() if isinstance(v, dict)}
 
 
-def closed_loop(repeats: int) -> tuple[dict[str, float], np.ndarray]:
-    """Per-step cost of the harness loop; also returns the u trace of the last run."""
+Sampler = Callable[[], float]
+
+
+def closed_loop_sampler(loop: ClosedLoop) -> tuple[Sampler, np.ndarray]:
+    """One timing of the harness loop per call (us per step), and the u trace of its warm-up run."""
     scenario = dataclasses.replace(load_scenario("free_motion"), duration=DURATION)
-    samples, u = [], np.zeros(0)
-    with ClosedLoop() as loop:
-        loop.run(scenario, "fsmc")  # warm-up
-        for _ in range(repeats):
-            start = time.perf_counter()
-            result = loop.run(scenario, "fsmc")
-            samples.append((time.perf_counter() - start) / scenario.n_steps * 1e6)
-            u = result.frame["u"].to_numpy()
-    return _stats(samples), u
+    u = loop.run(scenario, "fsmc").frame["u"].to_numpy()  # warm-up
+
+    def sample() -> float:
+        start = time.perf_counter()
+        loop.run(scenario, "fsmc")
+        return (time.perf_counter() - start) / scenario.n_steps * 1e6
+
+    return sample, u
 
 
-def simulate_fmu_plant(u: np.ndarray, repeats: int) -> dict[str, float]:
-    """Per-step cost of fmpy.simulate_fmu on the plant alone with u tabulated (held per step)."""
+def simulate_fmu_plant_sampler(u: np.ndarray) -> Sampler:
+    """One timing per call of fmpy.simulate_fmu on the plant alone with u tabulated (held per step), us per step."""
     from fmpy import simulate_fmu
 
     times = np.arange(len(u)) * STEP
     signal = np.zeros(len(u), dtype=[("time", np.float64), ("u", np.float64), ("F_ext", np.float64)])
     signal["time"], signal["u"] = times, u
-    samples = []
-    for _ in range(repeats + 1):
+
+    def sample() -> float:
         start = time.perf_counter()
         simulate_fmu(str(DIST / "hydraulic_axis.fmu"), stop_time=DURATION, step_size=STEP, output_interval=STEP,
                      input=signal, fmi_type="CoSimulation")
-        samples.append((time.perf_counter() - start) / round(DURATION / STEP) * 1e6)
-    return _stats(samples[1:])
+        return (time.perf_counter() - start) / round(DURATION / STEP) * 1e6
+
+    return sample
 
 
-def simulate_ssp(repeats: int) -> dict[str, float] | None:
-    """Per-step cost of fmpy.ssp.simulate_ssp on dist/excavator_axis.ssp, or None if it does not exist."""
+def simulate_ssp_sampler() -> Sampler | None:
+    """One timing per call of fmpy.ssp.simulate_ssp on dist/excavator_axis.ssp (us per step), or None if it does
+    not exist."""
     ssp = DIST / "excavator_axis.ssp"
     if not ssp.is_file():
         return None
     from fmpy.ssp.simulation import simulate_ssp as run_ssp
 
-    samples = []
-    for _ in range(repeats + 1):
+    def sample() -> float:
         start = time.perf_counter()
         run_ssp(str(ssp), stop_time=DURATION, step_size=STEP)
-        samples.append((time.perf_counter() - start) / round(DURATION / STEP) * 1e6)
-    return _stats(samples[1:])
+        return (time.perf_counter() - start) / round(DURATION / STEP) * 1e6
+
+    return sample
+
+
+def alternated(samplers: dict[str, Sampler], repeats: int) -> dict[str, dict]:
+    """Each sampler once per round, after one warm-up round, for `repeats` rounds: the figures of a round are taken
+    within seconds of each other, so a change of this machine's speed (it moves by tens of percent from minute to
+    minute) hits every figure of the round alike. Stats per key, with the rounds' samples under 'samples'."""
+    samples: dict[str, list[float]] = {key: [] for key in samplers}
+    for round_ in range(repeats + 1):
+        for key, sample in samplers.items():
+            value = sample()
+            if round_ > 0:
+                samples[key].append(value)
+    return {key: {**_stats(values), "samples": values} for key, values in samples.items()}
 
 
 def validate_suite() -> dict[str, float]:
@@ -150,9 +170,19 @@ COMPARED = ("simulate_fmu_plant_us_per_step", "simulate_ssp_us_per_step")
 
 
 def loop_ratios(results: dict) -> dict[str, float]:
-    """closed_loop_us_per_step median / the median of each COMPARED figure that was measured."""
-    loop = results["closed_loop_us_per_step"]["median"]
-    return {k: loop / results[k]["median"] for k in COMPARED if results.get(k) is not None}
+    """closed_loop_us_per_step / each COMPARED figure that was measured: the median of the per-round ratios when
+    both were measured in alternated rounds ('samples'), else the ratio of the medians."""
+    loop = results["closed_loop_us_per_step"]
+    ratios = {}
+    for key in COMPARED:
+        other = results.get(key)
+        if other is None:
+            continue
+        if len(loop.get("samples", ())) == len(other.get("samples", ())) > 0:
+            ratios[key] = statistics.median(a / b for a, b in zip(loop["samples"], other["samples"]))
+        else:
+            ratios[key] = loop["median"] / other["median"]
+    return ratios
 
 
 def run_bench(json_path: Path | None = None, repeats: int = 5, with_validate: bool = True) -> dict:
@@ -160,9 +190,15 @@ def run_bench(json_path: Path | None = None, repeats: int = 5, with_validate: bo
     results: dict[str, dict[str, float] | None] = {}
     with tempfile.TemporaryDirectory() as tmp:
         results.update(c_benchmarks(Path(tmp)))
-    results["closed_loop_us_per_step"], u = closed_loop(repeats)
-    results["simulate_fmu_plant_us_per_step"] = simulate_fmu_plant(u, repeats)
-    results["simulate_ssp_us_per_step"] = simulate_ssp(repeats)
+    with ClosedLoop() as loop:
+        loop_sample, u = closed_loop_sampler(loop)
+        samplers = {"closed_loop_us_per_step": loop_sample,
+                    "simulate_fmu_plant_us_per_step": simulate_fmu_plant_sampler(u)}
+        ssp = simulate_ssp_sampler()
+        if ssp is not None:
+            samplers["simulate_ssp_us_per_step"] = ssp
+        results.update(alternated(samplers, repeats))
+    results.setdefault("simulate_ssp_us_per_step", None)
     results["validate_suite_s"] = validate_suite() if with_validate else None
     native = native_benchmarks(repeats)
     results.update(native)

@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import json
+import statistics
 from pathlib import Path
 
 import pytest
 
-from harness.bench import JSON_KEYS, NATIVE_KEYS, loop_ratios, run_bench
+from harness.bench import JSON_KEYS, NATIVE_KEYS, alternated, loop_ratios, run_bench
 
 
 def test_bench_writes_exactly_the_json_keys(tmp_path: Path, capsys) -> None:
@@ -21,8 +22,10 @@ def test_bench_writes_exactly_the_json_keys(tmp_path: Path, capsys) -> None:
     assert "machine" in details and details["plant_smooth_us_per_step"]["median"] > 0
     printed = capsys.readouterr().out
     assert "closed_loop_us_per_step" in printed and "harness loop / this" in printed
-    # one ratio convention: the printed ratio and the details' ratio are both harness loop / simulate_fmu
-    expected = data["closed_loop_us_per_step"] / data["simulate_fmu_plant_us_per_step"]
+    # one ratio convention: the printed ratio and the details' ratio are both harness loop / simulate_fmu, the
+    # median over the alternated rounds
+    rounds = zip(details["closed_loop_us_per_step"]["samples"], details["simulate_fmu_plant_us_per_step"]["samples"])
+    expected = statistics.median(a / b for a, b in rounds)
     assert details["ratios"]["closed_loop / simulate_fmu_plant_us_per_step"] == pytest.approx(expected)
     line = next(row for row in printed.splitlines() if row.startswith("simulate_fmu_plant_us_per_step"))
     assert float(line.split()[-1]) == pytest.approx(expected, abs=0.006)
@@ -32,3 +35,23 @@ def test_ratio_is_the_loop_over_the_other_figure() -> None:
     results = {"closed_loop_us_per_step": {"median": 9.0}, "simulate_fmu_plant_us_per_step": {"median": 24.0},
                "simulate_ssp_us_per_step": None}
     assert loop_ratios(results) == {"simulate_fmu_plant_us_per_step": 9.0 / 24.0}
+
+
+def test_paired_ratio_is_the_median_of_the_rounds_ratios() -> None:
+    """With alternated rounds the ratio pairs each round's figures: a machine twice as fast in one round (both
+    figures halved) leaves that round's ratio unchanged, unlike the ratio of the medians."""
+    results = {"closed_loop_us_per_step": {"median": 9.0, "samples": [10.0, 5.0, 9.0]},
+               "simulate_fmu_plant_us_per_step": {"median": 20.0, "samples": [20.0, 10.0, 30.0]},
+               "simulate_ssp_us_per_step": None}
+    assert loop_ratios(results) == {"simulate_fmu_plant_us_per_step": 0.5}
+
+
+def test_alternated_runs_every_sampler_once_per_round_after_a_warm_up() -> None:
+    calls: list[str] = []
+
+    def sampler(name: str, value: float):
+        return lambda: calls.append(name) or value
+
+    stats = alternated({"a": sampler("a", 1.0), "b": sampler("b", 2.0)}, repeats=3)
+    assert calls == ["a", "b"] * 4
+    assert stats["a"]["samples"] == [1.0] * 3 and stats["b"]["median"] == 2.0 and stats["b"]["n"] == 3
