@@ -7,7 +7,8 @@ Figures (each over `repeats` repetitions: median, min, max):
                             fmi2GetReal x, v, a, p_L; fmi2DoStep) and the controller alone (fmi2SetReal of its six
                             inputs, fmi2GetReal of its five outputs, fmi2DoStep), each replayed by the same runner
                             from the inputs recorded in the closed loop, summed (printed with the ratio
-                            native_loop / native_fmus; the issue's target is at most 1.3)
+                            native_loop / native_fmus, the median of alternated rounds' ratios; the issue's target
+                            is at most 1.3)
   batch_runs_per_s          2 s free-motion runs at 1 ms, boundary-layer FSMC (phi_bl = 50, sigma_phi = 50 b_hat),
                             metrics only, run_batch on every core (one thread each)
   fmpy_ssp_runs_per_s       the same runs through fmpy.ssp.simulate_ssp of dist/excavator_axis.ssp (the FSMC
@@ -55,17 +56,13 @@ def _replay_system(component: str, inputs: tuple[str, ...], outputs: tuple[str, 
 
 
 def native_loop(repeats: int) -> tuple[dict, dict]:
-    """native_loop_us_per_step and native_fmus_us_per_step (see the module docstring)."""
+    """native_loop_us_per_step and native_fmus_us_per_step (see the module docstring), timed in alternated rounds
+    (one loop and one replay per round), so that a change of the machine's speed hits both alike; the loop / FMUs
+    ratio is the median of the rounds' ratios ('ratio' in the first figure's stats)."""
     scenario = dataclasses.replace(load_scenario("free_motion"), duration=LOOP_SECONDS)
     runs = 3
     sets = [{}] * runs
     run_batch(scenario, "fsmc", sets[:1])  # warm-up: library, extraction
-    loop = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        table = run_batch(scenario, "fsmc", sets)
-        loop.append((time.perf_counter() - start) / (runs * scenario.n_steps) * 1e6)
-        assert table["complete"].all()
     frame = run_batch(scenario, "fsmc", sets[:1], traces=True).loc[0, "trace"]
     times = frame["time"].to_numpy()
     plant = NativeSystem(_replay_system("plant", ("u", "F_ext"), ("x", "v", "a", "p_L")), DIST)
@@ -75,22 +72,25 @@ def native_loop(repeats: int) -> tuple[dict, dict]:
     plant_starts = [{"plant": {"x0": scenario.plant["x0"], "u": u_applied[0], "F_ext": 0.0}}] * runs
     controller_starts = [{"controller": {"fuzzy_mode": 1, **{n: float(frame[n].iloc[0]) for n in
                                                              ("x_ref", "v_ref", "a_ref", "x", "v", "a")}}}] * runs
-    fmus = []
+    loop, fmus = [], []
     try:
         for _ in range(repeats):
             start = time.perf_counter()
+            table = run_batch(scenario, "fsmc", sets)
+            loop.append((time.perf_counter() - start) / (runs * scenario.n_steps) * 1e6)
+            assert table["complete"].all()
+            start = time.perf_counter()
             out = plant.run(times, {"u": u_applied, "F_ext": frame["F_ext"].to_numpy()}, plant_starts,
                             scenario.plant_step)
-            middle = time.perf_counter()
             out2 = controller.run(times, {n: frame[n].to_numpy() for n in ("x_ref", "v_ref", "a_ref", "x", "v", "a")},
                                   controller_starts, scenario.plant_step)
-            end = time.perf_counter()
+            fmus.append((time.perf_counter() - start) / (runs * scenario.n_steps) * 1e6)
             assert (out["status"] == 0).all() and (out2["status"] == 0).all()
-            fmus.append((end - start) / (runs * scenario.n_steps) * 1e6)
     finally:
         plant.close()
         controller.close()
-    return _stats(loop), _stats(fmus)
+    ratio = statistics.median(a / b for a, b in zip(loop, fmus))
+    return {**_stats(loop), "ratio": ratio}, _stats(fmus)
 
 
 def _batch_sets(n: int) -> list[dict]:
@@ -198,7 +198,8 @@ def print_table(results: dict[str, dict | None]) -> None:
         print(f"{key:34s} {stat['median']:10.4g} {stat['min']:10.4g} {stat['max']:10.4g}")
     loop, fmus = results.get("native_loop_us_per_step"), results.get("native_fmus_us_per_step")
     if loop and fmus:
-        print(f"  native loop / FMUs' own cost: {loop['median'] / fmus['median']:.3f} (target <= 1.3)")
+        ratio = loop.get("ratio", loop["median"] / fmus["median"])
+        print(f"  native loop / FMUs' own cost: {ratio:.3f} (median of alternated rounds; target <= 1.3)")
     runs, ssp = results.get("batch_runs_per_s"), results.get("fmpy_ssp_runs_per_s")
     if runs and ssp:
         print(f"  batch / fmpy ssp: {runs['median'] / ssp['median']:.1f}x (target >= 30)")
