@@ -4,6 +4,10 @@ A thin layer over fmpy's read_model_description / extract / FMU2Slave (FMI 2.0) 
 from the FMU's fmiVersion): it records the FMU's log messages, turns failed FMI calls into FmuCallError carrying
 those messages, sets start values by name with type and range checks done by the FMU itself, and hands the master
 loop lean ctypes entry points (no argument conversion) with the FMI 2.0 signatures for both versions.
+
+Variables are named as in FMI 2.0 for both versions: an element of an FMI 3.0 array variable by its FMI 2.0 name
+(`x[2]`, `A[1,3]`), mapped to the array and the element's offset by harness.fmi3_elements, which also turns
+element-addressed gets and sets into whole-array FMI 3.0 calls.
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from fmpy.fmi3 import FMU3Slave
 import fmpy
 
 from .errors import FmuCallError, InputError
+from .fmi3_elements import ArrayAccess, element_table, has_arrays
 
 #: Environment variable that selects the FMI version of the FMUs the harness loads: "2" (default) or "3". Set by the
 #: CLI's --fmi option; an environment variable so that the sweep's worker processes inherit the choice.
@@ -46,10 +51,15 @@ def use_fmi_version(version: int) -> None:
     os.environ[FMI_VERSION_ENV] = str(version)
 
 
+def twin_path(path: Path, version: int) -> Path:
+    """The file of a dist/<name>.fmu for an FMI version: the file itself (2) or its twin dist/fmi3/<name>.fmu (3)."""
+    path = Path(path)
+    return path.parent / "fmi3" / path.name if version == 3 else path
+
+
 def versioned_path(path: Path) -> Path:
     """The FMU file to load for a requested dist/<name>.fmu under the FMI version chosen by use_fmi_version."""
-    path = Path(path)
-    return path.parent / "fmi3" / path.name if os.environ.get(FMI_VERSION_ENV) == "3" else path
+    return twin_path(path, 3 if os.environ.get(FMI_VERSION_ENV) == "3" else 2)
 
 
 def _one_line(text: str) -> str:
@@ -104,9 +114,14 @@ class Fmu:
         self.path = Path(path)
         self.model_description = read_fmu_description(self.path)
         self.identifier = self.model_description.coSimulation.modelIdentifier
-        self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.messages: list[str] = []
         self.fmi_version = 3 if self.model_description.fmiVersion.startswith("3") else 2
+        table = element_table(self.model_description, self.path.name)
+        #: FMI 2.0 name -> the variable (an FMI 3.0 array element: its array variable)
+        self.variables = {name: e.variable for name, e in table.items()}
+        self._keys = {name: e.key for name, e in table.items()}
+        #: element-addressed access of an FMI 3.0 FMU with array variables; None otherwise (one value per reference)
+        self._arrays = ArrayAccess(table) if self.fmi_version == 3 and has_arrays(table) else None
         try:
             self._unzip_dir = extract(str(path))
         except (OSError, zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, zlib.error) as exc:
@@ -158,35 +173,55 @@ class Fmu:
         return FmuCallError(f"{self.path.name}: {what}\n  {log}")
 
     def vr(self, name: str) -> int:
-        """The value reference of a variable, or InputError naming the unknown variable."""
-        if name not in self.variables:
-            known = ", ".join(sorted(self.variables))
+        """The reference of a variable by FMI 2.0 name, as fast()'s entry points take it: its value reference; for
+        an element of an FMI 3.0 array, the array's value reference + the element's row-major offset (the FMI 2.0
+        value reference of the element). InputError naming the unknown variable."""
+        if name not in self._keys:
+            known = ", ".join(sorted(self._keys))
             raise InputError(f"unknown variable '{name}' of {self.path.name}; known variables: {known}")
-        return self.variables[name].valueReference
+        return self._keys[name]
 
     def set_values(self, values: Mapping[str, float | int]) -> None:
-        """Set variables by name (Real or Integer as declared); the FMU checks causality, ranges and finiteness."""
+        """Set variables by name (Real or Integer as declared), one at a time in the given order; the FMU checks
+        causality, ranges and finiteness. An element of an FMI 3.0 array is set by writing its whole array: the
+        other elements keep the values last written (read-modify-write, see harness.fmi3_elements)."""
         for name, value in values.items():
-            var = self.variables.get(name)
             self.vr(name)
+            var = self.variables[name]
+            integer = var.type in ("Integer", "Int32")
             try:
-                if var.type in ("Integer", "Int32"):
-                    if float(value) != int(value):
-                        raise ValueError("not an integer")
-                    set_integer = self.slave.setInt32 if self.fmi_version == 3 else self.slave.setInteger
-                    set_integer([var.valueReference], [int(value)])
-                else:
-                    set_real = self.slave.setFloat64 if self.fmi_version == 3 else self.slave.setReal
-                    set_real([var.valueReference], [float(value)])
+                if integer and float(value) != int(value):
+                    raise ValueError("not an integer")
+                number = int(value) if integer else float(value)
             except (TypeError, ValueError) as exc:
                 raise InputError(f"{self.path.name}: {name} = {value!r} is not a valid {var.type}: {exc}") from None
+            if self.fmi_version == 3:
+                setter = self.slave.setInt32 if integer else self.slave.setFloat64
+            else:
+                setter = self.slave.setInteger if integer else self.slave.setReal
+            vr, numbers = (self._arrays.whole(name, number) if self._arrays is not None
+                           else (var.valueReference, [number]))
+            try:
+                setter([vr], numbers)
             except FMICallException:
                 raise InputError(f"{self.path.name} rejected {name} = {value!r}: "
                                  f"{self.messages[-1] if self.messages else 'no message'}") from None
+            if self._arrays is not None:
+                self._arrays.written(vr, numbers)
+
+    def get_values(self, names: list[str]) -> list[float]:
+        """The current values of Real variables by name (FmuCallError if the FMU refuses)."""
+        keys = (ctypes.c_uint * len(names))(*[self.vr(n) for n in names])
+        values = (ctypes.c_double * len(names))()
+        if self.fast("fmi2GetReal")(self.handle, keys, ctypes.c_size_t(len(names)), values) >= FIRST_FAILING_STATUS:
+            raise self.error(f"getting {', '.join(names)} failed")
+        return list(values)
 
     def start_value(self, name: str) -> float:
-        """The start value declared in the model description."""
+        """The start value declared in the model description (of an array element: its own)."""
         self.vr(name)
+        if self._arrays is not None:
+            return self._arrays.start_value(name)
         return float(self.variables[name].start)
 
     def initialize(self, start_values: Mapping[str, float | int], start_time: float = 0.0) -> None:
@@ -209,12 +244,16 @@ class Fmu:
         """fmi2Reset: back to the instantiated state with the default start values."""
         self.messages.clear()
         self.call("reset")
+        if self._arrays is not None:
+            self._arrays.reset()
 
     def fast(self, function: str) -> Callable[..., int]:
         """A fresh entry point without argument conversions (about 3x cheaper per call than fmpy's): every argument
         must be a ctypes object of the C type (c_void_p handle, arrays, c_size_t, c_double, c_int).
         function is an FMI 2.0 name; on an FMI 3.0 FMU the FMI 3.0 equivalent is called with the FMI 2.0 arguments:
-        fmi2GetReal/fmi2SetReal(c, vr, n, values) -> fmi3GetFloat64/fmi3SetFloat64(c, vr, n, values, n) (scalars),
+        fmi2GetReal/fmi2SetReal(c, vr, n, values) -> fmi3GetFloat64/fmi3SetFloat64(c, vr, n, values, n) (scalars;
+        with array variables, vr holds the element references of vr() and the call reads or writes the whole
+        arrays they touch, harness.fmi3_elements.ArrayAccess),
         fmi2DoStep(c, t, h, flag) -> fmi3DoStep(c, t, h, flag, &eventHandlingNeeded, &terminateSimulation,
         &earlyReturn, &lastSuccessfulTime), whose outputs this FMU always sets to false, false, false, t + h."""
         if self.fmi_version == 2:
@@ -227,6 +266,9 @@ class Fmu:
         entry = self.slave.dll[FMI3_FAST[function]]
         entry.restype = ctypes.c_int
         entry.argtypes = None
+        if self._arrays is not None and function in ("fmi2GetReal", "fmi2SetReal"):
+            translate = self._arrays.fast_get if function == "fmi2GetReal" else self._arrays.fast_set
+            return translate(entry)
         if function == "fmi2DoStep":
             flags = [ctypes.c_bool() for _ in range(3)]
             last = ctypes.c_double()

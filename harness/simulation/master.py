@@ -1,4 +1,4 @@
-"""The sampled-data co-simulation master: runs any System (harness.simulation.system) on FMI 2.0 CS FMUs.
+"""The sampled-data co-simulation master: runs any System (harness.simulation.system) on FMI 2.0 or 3.0 CS FMUs.
 
 Time grid t_k = k h (h = the system's step, k = 0..N). A component with ratio r is *due* at t_k when k % r == 0;
 it communicates only then (its outputs are held in between) and steps by r h. At each t_k, with the components in
@@ -33,6 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import InputError
+from ..fmi3_elements import scalar_outputs
 from ..fmu import FIRST_FAILING_STATUS, Fmu
 from .system import TIME, Component, Connection, Port, System
 
@@ -141,12 +142,12 @@ def recorded_units(system: System, fmus: Mapping[str, object]) -> dict[str, str]
 
 def _feeds_through(system: System, link: Connection, description: object) -> str | None:
     """The first output of link's target component that the master reads and that depends directly on link's
-    input (ModelStructure; no dependencies attribute means all inputs), or None."""
+    input (ModelStructure in FMI 2.0 names, harness.fmi3_elements.scalar_outputs; no dependencies attribute means
+    all inputs), or None."""
     read = set(_read_outputs(system, link.target.component))
-    for unknown in description.outputs:
-        deps = unknown.dependencies
-        if unknown.variable.name in read and (deps is None or link.target.variable in {d.name for d in deps}):
-            return unknown.variable.name
+    for name, deps in scalar_outputs(description):
+        if name in read and (deps is None or link.target.variable in deps):
+            return name
     return None
 
 
