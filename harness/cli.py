@@ -178,12 +178,18 @@ def cmd_crosscheck(args: argparse.Namespace) -> int:
 def cmd_accept(args: argparse.Namespace) -> int:
     from .accept import accept
 
+    if args.fmi == 3 and args.design is None:
+        raise InputError("accept --fmi 3 needs --design FILE: the FMI 3.0 twins are checked for design FMUs only "
+                         "(the fsmc interface's checks run on the FMI 2.0 FMUs)")
     if args.design is not None:
         from .design import load_design
+        from .fmu import twin_path
 
         name = load_design(args.design).name
         plant = args.plant if args.plant is not None else paths.dist_dir() / f"{name}_plant.fmu"
-        return accept(args.controller, plant, junit=args.junit, design=args.design)
+        # --fmi 3: --controller and the plant name FMI 2.0 files; their FMI 3.0 twins are checked, loaded as named
+        controller, plant = twin_path(args.controller, args.fmi), twin_path(plant, args.fmi)
+        return accept(controller, plant, junit=args.junit, design=args.design)
     plant = args.plant if args.plant is not None else ensure_fmus() / "hydraulic_axis.fmu"
     return accept(args.controller, plant, junit=args.junit)
 
@@ -278,6 +284,8 @@ def build_parser(prog: str = "fsmc-harness") -> argparse.ArgumentParser:
     p.add_argument("--junit", type=Path, default=None, metavar="FILE", help="also write the verdicts as JUnit XML")
     p.add_argument("--design", type=Path, default=None, metavar="FILE",
                    help="check a design FMU against this design file (default plant: NAME_plant.fmu of --dist)")
+    p.add_argument("--fmi", type=int, choices=[2, 3], default=2,
+                   help="with --design: 3 checks the FMI 3.0 twins (fmi3/ next to --controller and the plant)")
     p.set_defaults(func=cmd_accept)
 
     p = sub.add_parser("digitized", help="digitized figure traces (reference_data/digitized/README.md)")

@@ -2,7 +2,7 @@
 
 * interface contract: the controller FMU declares, for the design's n and m, the inputs x[i], x_ref[i], dx_ref[i],
   the outputs u[j], u_eq[j], u_sw[j], u_fuzzy[j], s[j], phi[j], the parameters and the calculated K_E[j,i]; the
-  plant FMU the inputs u[j], w[i] and the outputs x[i];
+  plant FMU the inputs u[j], w[i] and the outputs x[i] (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
 * law vs oracle: for a seeded sequence of random inputs (stepped, so that Delta s of (24) is exercised), every
   output equals the independent oracle's law (reference_data/design_oracle.py, with the design's C) to 1e-9 of the
   largest term of (28), in every fuzzy mode;
@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..acceptance import CheckResult
+from ..fmi3_elements import scalar_variables
 from ..fmu import Fmu, read_fmu_description
 from .scenario import SCENARIOS, DesignScenario, load_design_scenario, run_design_scenario
 from .synthesis import Design, load_design
@@ -58,7 +59,7 @@ def check_contract(controller: Path, plant: Path, design: Design) -> CheckResult
     plant_want |= {("output", f"x[{i}]") for i in range(1, n + 1)}
     problems = []
     for fmu, wanted in ((controller, want), (plant, plant_want)):
-        declared = {(v.causality, v.name) for v in read_fmu_description(fmu).modelVariables}
+        declared = {(v.causality, name) for name, v in scalar_variables(read_fmu_description(fmu), fmu.name).items()}
         missing = sorted(wanted - declared, key=lambda cv: cv[1])
         if missing:
             problems.append(f"{fmu.name} lacks {len(missing)} variables, e.g. {missing[0][0]} '{missing[0][1]}'")
@@ -78,7 +79,6 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
         try:
             fmu.initialize({"fuzzy_mode": mode})
             s_prev, names = None, [f"{name}[{j + 1}]" for name in OUTPUTS for j in range(m)]
-            vrs = [fmu.vr(name) for name in names]
             for k in range(samples):
                 x, x_ref, dx_ref = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
                 if rng.random() < 0.3:  # near the surface, where sgn/sat and the fuzzy terms switch
@@ -86,7 +86,7 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
                 fmu.set_values({**{f"x[{i + 1}]": x[i] for i in range(n)},
                                 **{f"x_ref[{i + 1}]": x_ref[i] for i in range(n)},
                                 **{f"dx_ref[{i + 1}]": dx_ref[i] for i in range(n)}})
-                got = fmu.call("getReal", vrs)
+                got = fmu.get_values(names)
                 law = oracle.control(model, x, x_ref, dx_ref, s_prev)
                 expected = np.concatenate([getattr(law, name) for name in OUTPUTS])
                 scale = max(np.abs(np.concatenate([law.u_eq, law.u_sw, law.u_fuzzy])).max(), 1e-300)

@@ -36,7 +36,7 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:
-    """Register `run-design SCENARIO [--controller smc|design] [--set NAME=VALUE ...] [--out DIR]`."""
+    """Register `run-design SCENARIO [--controller smc|design] [--set NAME=VALUE ...] [--out DIR] [--fmi 2|3]`."""
     p = sub.add_parser("run-design", help="run a design scenario (designs/scenarios/) on the design's FMUs")
     p.add_argument("scenario", help="design scenario name (designs/scenarios/NAME.toml) or path")
     p.add_argument("--controller", choices=["smc", "design"], default="design",
@@ -44,6 +44,9 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="controller start value by FMI name, e.g. 'phi_bl[1]=0.1' (repeatable)")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
+    p.add_argument("--fmi", type=int, choices=[2, 3], default=2,
+                   help="FMI version of the FMUs (3: the FMI 3.0 twins in fmi3/ of the FMU folder, array elements "
+                        "addressed by their FMI 2.0 names)")
     p.set_defaults(func=cmd_run_design)
 
 
@@ -69,17 +72,19 @@ def _overrides(items: list[str], controller: str) -> dict[str, float | int]:
 def cmd_run_design(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from ..fmu import use_fmi_version, versioned_path
     from ..paths import dist_dir
     from ..results import atomic_write, write_csv_metadata
     from .analysis import METRIC_UNITS, design_metrics
     from .scenario import load_design_scenario, run_design_scenario
 
+    use_fmi_version(args.fmi)
     scenario = load_design_scenario(args.scenario)
     dist = dist_dir()
     for name in (scenario.design.name, f"{scenario.design.name}_plant"):
-        if not (dist / f"{name}.fmu").is_file():
-            raise InputError(f"{dist / (name + '.fmu')} is missing: build it with "
-                             f"`python build_fmu.py --design {scenario.design.path}`")
+        path = versioned_path(dist / f"{name}.fmu")
+        if not path.is_file():
+            raise InputError(f"{path} is missing: build it with `python build_fmu.py --design {scenario.design.path}`")
     rec = run_design_scenario(scenario, dist, _overrides(args.set, args.controller))
     frame = pd.DataFrame({k: v[:rec.rows] for k, v in rec.columns.items()})
     suffix = "" if rec.complete else ".incomplete"
