@@ -247,3 +247,14 @@ def test_accept_a_design_fmu_against_its_design_file(tmp_path: Path) -> None:
                           cwd=ROOT)
     assert fail.returncode == 1, fail.stdout + fail.stderr
     assert "FAIL" in fail.stdout and "law vs oracle (design two_input)" in fail.stdout
+
+
+@pytest.mark.parametrize("name", ["excavator", "load_frequency", "two_mass_drive", "two_input"])
+def test_every_example_design_fmu_passes_its_acceptance(name: str) -> None:
+    """Each example's FMUs pass the contract, the law (every output in its own unit: the excavator's s and phi are
+    hundreds and millions where u is a fraction of a volt) and the closed loop against the oracle."""
+    from harness.design.acceptance import run_design_acceptance
+
+    results = run_design_acceptance(ROOT / "dist" / f"{name}.fmu", ROOT / "dist" / f"{name}_plant.fmu",
+                                    ROOT / "designs" / f"{name}.toml")
+    assert len(results) == 3 and all(r.passed for r in results), [(r.name, r.summary) for r in results]

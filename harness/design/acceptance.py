@@ -4,8 +4,9 @@
   the outputs u[j], u_eq[j], u_sw[j], u_fuzzy[j], s[j], phi[j], the parameters and the calculated K_E[j,i]; the
   plant FMU the inputs u[j], w[i] and the outputs x[i] (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
 * law vs oracle: for a seeded sequence of random inputs (stepped, so that Delta s of (24) is exercised), every
-  output equals the independent oracle's law (reference_data/design_oracle.py, with the design's C) to 1e-9 of the
-  largest term of (28), in every fuzzy mode;
+  output equals the independent oracle's law (reference_data/design_oracle.py, with the design's C) to 1e-9 of its
+  own scale (output_scales: the largest term of (28) for u and its terms, the magnitudes of the terms of s and
+  phi for those), in every fuzzy mode;
 * closed loop vs oracle: every design scenario of the design (designs/scenarios/), run on the two FMUs by the
   generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state, and the
   plant's next state the oracle's exact discretisation, to 1e-9 (relative).
@@ -68,8 +69,21 @@ def check_contract(controller: Path, plant: Path, design: Design) -> CheckResult
     return CheckResult(f"interface contract (design {design.name})", not problems, summary)
 
 
+def output_scales(design: Design, law, x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
+    """The magnitude each of the law's outputs (in OUTPUTS order, m values each) is compared with, in its own unit:
+    the largest control term (u_eq, u_sw, u_fuzzy) for u and the terms; for s = C (x - x_ref) the sum of its terms'
+    magnitudes |C| |x - x_ref| (what its rounding is relative to); for phi = (CB)^T s of (15) the same through
+    |CB|^T. A scale is never below 1e-300."""
+    m = design.m
+    control = max(np.abs(np.concatenate([law.u_eq, law.u_sw, law.u_fuzzy])).max(), 1e-300)
+    s_scale = np.abs(design.C) @ np.abs(x - x_ref)
+    phi_scale = np.abs(design.C @ design.B).T @ s_scale
+    return np.maximum(np.concatenate([np.full(4 * m, control), s_scale, phi_scale]), 1e-300)
+
+
 def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 2001) -> CheckResult:
-    """The FMU's outputs against the oracle's law for identical inputs, every fuzzy mode."""
+    """The FMU's outputs against the oracle's law for identical inputs, every fuzzy mode: the largest difference of
+    any output relative to its own scale (output_scales)."""
     oracle, rng = _oracle(), np.random.default_rng(seed)
     n, m = design.n, design.m
     worst = 0.0
@@ -89,14 +103,14 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
                 got = fmu.get_values(names)
                 law = oracle.control(model, x, x_ref, dx_ref, s_prev)
                 expected = np.concatenate([getattr(law, name) for name in OUTPUTS])
-                scale = max(np.abs(np.concatenate([law.u_eq, law.u_sw, law.u_fuzzy])).max(), 1e-300)
-                worst = max(worst, float(np.abs(np.asarray(got) - expected).max() / scale))
+                scale = output_scales(design, law, x, x_ref)
+                worst = max(worst, float((np.abs(np.asarray(got) - expected) / scale).max()))
                 fmu.call("doStep", k * 1e-3, 1e-3)
                 s_prev = law.s
         finally:
             fmu.close()
     return CheckResult(f"law vs oracle (design {design.name})", worst <= TOLERANCE,
-                       f"max |output_FMU - output_oracle| / largest term = {worst:.2e} over {samples} samples x 4 "
+                       f"max |output_FMU - output_oracle| / its scale = {worst:.2e} over {samples} samples x 4 "
                        f"fuzzy modes (tolerance {TOLERANCE:g})")
 
 
