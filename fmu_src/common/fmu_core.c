@@ -162,6 +162,12 @@ static int check_settable(const Core *core, Addressing addr, const VarInfo *var,
     return check_bounds(var, value, msg);
 }
 
+/* check_settable with its test inline and its messages written only when the test fails: the hot path */
+static inline int settable(const Core *core, Addressing addr, const VarInfo *var, unsigned int vr, double value,
+                           char msg[CORE_MSG_LEN]) {
+    return may_set(core, var) && in_range(var, value) ? 0 : check_settable(core, addr, var, vr, value, msg);
+}
+
 /* The variable an FMI 2.0 value reference addresses (one value each), or NULL: the hot path of set and get. */
 static const VarInfo *lookup_fmi2(unsigned int vr) {
     return vr <= MODEL_MAX_VR && MODEL_VR_TO_VAR[vr] >= 0 ? &MODEL_VARIABLES[MODEL_VR_TO_VAR[vr]] : NULL;
@@ -175,7 +181,7 @@ static int write_values(Core *core, Addressing addr, VarType type, const unsigne
     ModelData before;
     parameters = parameters && core->s.mode == MODE_STEP_COMPLETE;
     if (parameters) before = core->s.data;
-    if (addr == ADDR_FMI2) {
+    if (addr == ADDR_FMI2) { /* one value per reference (core_set has checked nvalues == nvr) */
         if (type == VT_REAL)
             for (k = 0; k < nvr; k++) core->s.data.real[lookup_fmi2(vr[k])->index] = real[k];
         else
@@ -203,14 +209,12 @@ int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[],
              const int integer[], size_t nvalues, char msg[CORE_MSG_LEN]) {
     size_t k, j, count, pos;
     int parameters = 0;
-    if (addr == ADDR_FMI2) {
+    if (addr == ADDR_FMI2 && nvalues == nvr) { /* the hot path: one value per reference */
         for (k = 0; k < nvr; k++) {
             const VarInfo *var = lookup_fmi2(vr[k]);
-            if (var == NULL || var->type != type || nvalues != nvr)
-                return check_refs(addr, type, vr, nvr, nvalues, msg);
+            if (var == NULL || var->type != type) return check_refs(addr, type, vr, nvr, nvalues, msg);
             const double value = type == VT_REAL ? real[k] : (double)integer[k];
-            if (!(may_set(core, var) && in_range(var, value)) && check_settable(core, addr, var, vr[k], value, msg))
-                return 1;
+            if (settable(core, addr, var, vr[k], value, msg)) return 1;
             parameters |= var->causality == CAUS_PARAMETER;
         }
         return write_values(core, addr, type, vr, nvr, real, integer, parameters, msg);
@@ -222,8 +226,7 @@ int core_set(Core *core, Addressing addr, VarType type, const unsigned int vr[],
         for (j = 0; j < count; j++, pos++) {
             const VarInfo *var = first + j;
             const double value = type == VT_REAL ? real[pos] : (double)integer[pos];
-            if (!(may_set(core, var) && in_range(var, value)) && check_settable(core, addr, var, vr[k], value, msg))
-                return 1;
+            if (settable(core, addr, var, vr[k], value, msg)) return 1;
             parameters |= var->causality == CAUS_PARAMETER;
         }
     }
@@ -262,11 +265,10 @@ static int update_outputs(Core *core, const char *prefix, char msg[CORE_MSG_LEN]
 int core_get(Core *core, Addressing addr, VarType type, const unsigned int vr[], size_t nvr, double real[],
              int integer[], size_t nvalues, char msg[CORE_MSG_LEN]) {
     size_t k, j, count, pos;
-    if (addr == ADDR_FMI2) { /* the hot path: one value per reference */
+    if (addr == ADDR_FMI2 && nvalues == nvr) { /* the hot path: one value per reference */
         for (k = 0; k < nvr; k++) {
             const VarInfo *var = lookup_fmi2(vr[k]);
-            if (var == NULL || var->type != type || nvalues != nvr)
-                return check_refs(addr, type, vr, nvr, nvalues, msg);
+            if (var == NULL || var->type != type) return check_refs(addr, type, vr, nvr, nvalues, msg);
         }
         if (update_outputs(core, "", msg)) return 1;
         if (type == VT_REAL)
