@@ -258,7 +258,7 @@ RUNNER_SOURCE = ROOT / "native" / "batch_runner.c"
 
 
 def build_runner(compiler: list[str], output: Path) -> Path:
-    """Compile the native batch runner (native/batch_runner.c, loaded by harness/native.py) into a shared library
+    """Compile the native batch runner (native/batch_runner.c, loaded by harness/simulation/native.py) into a shared library
     that needs only libc, libm and libdl: it loads the FMUs' own libraries at run time, links no model code."""
     output.parent.mkdir(parents=True, exist_ok=True)
     tmp = output.with_name(f".{output.name}.{os.getpid()}.tmp")

@@ -1,6 +1,6 @@
 """python -m harness ..."""
 import sys
 
-from .cli import main
+from harness.cli.main import main
 
 sys.exit(main())

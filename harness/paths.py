@@ -11,8 +11,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+#: The package's own folder: its data folders (scenarios/, systems/, contracts/) live here.
+PACKAGE = Path(__file__).resolve().parent
 #: The checkout the package runs from (pip install -e . keeps it there).
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = PACKAGE.parent
+#: The paper scenarios, the systems (wiring files) and the interface contracts shipped with the package.
+SCENARIOS_DIR = PACKAGE / "scenarios"
+SYSTEMS_DIR = PACKAGE / "systems"
+CONTRACTS_DIR = PACKAGE / "contracts"
 #: Environment variable naming the folder with fsmc.fmu and hydraulic_axis.fmu.
 DIST_ENV = "FSMC_DIST"
 #: Environment variable naming the user's copy of the paper's text (for checking quotes).

@@ -2,7 +2,7 @@
  *
  * The FMUs stay the units of truth: their own shared libraries are loaded with dlopen and driven only through the
  * fmi2 functions; no model code is linked. What the master does at each communication point k (t_k = times[k]) is
- * not hard-wired: the caller (harness/native.py) compiles a PLAN from the system, a list of actions executed in
+ * not hard-wired: the caller (harness/simulation/native.py) compiles a PLAN from the system, a list of actions executed in
  * order at every k:
  *
  *   SET     fmi2SetReal(fmu, vrs, values of slots)
@@ -23,7 +23,7 @@
  * logged lines (or "<fmu> rejected <name> = <value>: <last line>" for a start value the FMU refused).
  *
  * Per-run metrics (computed here on the recorded trace of a complete run, NaN otherwise) follow
- * harness/metrics.py; see metric_* below. Sums use numpy's pairwise summation so that the results are the same
+ * harness/analysis/metrics.py; see metric_* below. Sums use numpy's pairwise summation so that the results are the same
  * doubles as numpy's; u_hf_power_fraction is computed by a direct DFT of the bins at or below the cutoff and
  * Parseval's theorem for the total (equal to numpy's rFFT result up to rounding, not bit for bit).
  *
@@ -101,7 +101,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     log->count++;
 }
 
-/* Append the last logged lines ("\n  " before each) to out, as harness/fmu.py's Fmu.error does. */
+/* Append the last logged lines ("\n  " before each) to out, as harness/simulation/fmu.py's Fmu.error does. */
 static void append_log(const Log *log, char *out, size_t size) {
     size_t first = log->count > LOG_LINES ? log->count - LOG_LINES : 0, i;
     size_t used = strlen(out);
@@ -239,7 +239,7 @@ static size_t find_segments(const double *x_ref, size_t n, Segment *out) {
 
 static double sign_of(double v) { return v > 0 ? 1.0 : (v < 0 ? -1.0 : (v == 0 ? 0.0 : v)); }
 
-/* Every metric of harness/metrics.py's compute_metrics; work holds at least n doubles. */
+/* Every metric of harness/analysis/metrics.py's compute_metrics; work holds at least n doubles. */
 static void compute_metrics(const double *t, const double *x, const double *x_ref, const double *u, const double *s,
                             size_t n, Segment *seg, double *work, const double *cos_table, const double *sin_table,
                             double *m) {

@@ -1,7 +1,7 @@
 """Validate and load traces digitized from the paper's figures (format: reference_data/digitized/README.md).
 
 The project ships NO digitized data. This loader exists so that such data, if someone digitizes the figures
-from a copy of the paper, is checked before harness/compare.py uses it.
+from a copy of the paper, is checked before harness/analysis/compare.py uses it.
 
 A file is a CSV (lines starting with '#' are comments) with exactly the columns
     figure, panel, signal, unit, time, value, digitizing_tool

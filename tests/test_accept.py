@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from harness import accept
-from harness.cli import main
+from harness.reproduction import accept
+from harness.cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
 DIST = ROOT / "dist"

@@ -8,13 +8,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from harness import acceptance, validate as validate_module
-from harness.claims import load_claims
-from harness.claims_eval import SETTINGS, evaluate_all
-from harness.master import ClosedLoop, RunResult
-from harness.metrics import compute_metrics
-from harness.results import write_run
-from harness.scenarios import load_scenario
+from harness.reproduction import oracle_checks as acceptance
+from harness.reproduction import validate as validate_module
+from harness.reproduction.claim_predicates import load_claims
+from harness.reproduction.claims import SETTINGS, evaluate_all
+from harness.simulation.excavator import ClosedLoop, RunResult
+from harness.analysis.metrics import compute_metrics
+from harness.output.results import write_run
+from harness.inputs.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")

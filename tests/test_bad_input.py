@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from harness import cli, paths
+from harness import paths
+from harness.cli import common as cli
 
 ROOT = Path(__file__).resolve().parent.parent
 DIST = ROOT / "dist"
@@ -105,7 +106,7 @@ CASES = [
 def cli_run(args: list[str], cwd: Path, env_extra: dict | None = None) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in (paths.DIST_ENV, paths.PAPER_ENV)}
     env.update(env_extra or {})
-    command = [sys.executable, "-c", "import sys; from harness.cli import main; sys.argv[0] = 'fsmc-harness'; "
+    command = [sys.executable, "-c", "import sys; from harness.cli.main import main; sys.argv[0] = 'fsmc-harness'; "
                "sys.exit(main())", *args]
     return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
 

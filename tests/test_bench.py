@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from harness.bench import JSON_KEYS, NATIVE_KEYS, alternated, loop_ratios, run_bench
+from harness.bench.timing import JSON_KEYS, NATIVE_KEYS, alternated, loop_ratios, run_bench
 
 
 def test_bench_writes_exactly_the_json_keys(tmp_path: Path, capsys) -> None:

@@ -1,4 +1,4 @@
-"""harness/claims.py and reference_data/claims.toml: loading, validation, safe evaluation, sweep aggregates."""
+"""harness/reproduction/claim_predicates.py and reference_data/claims.toml: loading, validation, safe evaluation, sweep aggregates."""
 from __future__ import annotations
 
 import math
@@ -10,7 +10,7 @@ import pytest
 
 from harness.paths import paper_file
 
-from harness import claims as C
+from harness.reproduction import claim_predicates as C
 from reference_data.generate_ideal_sliding import settling_time
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -249,7 +249,7 @@ def test_sweep_aggregates_known_answers() -> None:
 
 def test_further_tuning_is_evaluated_from_the_study() -> None:
     """IIID-further-tuning comes from the design-space study's table, with the numbers of both readings."""
-    from harness.claims_eval import _from_study, ClaimOutcome
+    from harness.reproduction.claims import _from_study, ClaimOutcome
 
     claim = next(c for c in C.load_claims() if c.id == "IIID-further-tuning")
     assert claim.testable and claim.study == "reference_data/study/full/designs.csv" and claim.predicate is None

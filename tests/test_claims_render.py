@@ -2,10 +2,10 @@
 its reason once per row."""
 from __future__ import annotations
 
-from harness import claims as C
-from harness.claims_eval import SETTINGS, describe_outcome, evaluate_all
-from harness.report import _claims_table
-from harness.validate import Validation
+from harness.reproduction import claim_predicates as C
+from harness.reproduction.claims import SETTINGS, describe_outcome, evaluate_all
+from harness.reproduction.report import _claims_table
+from harness.reproduction.evidence import Validation
 
 ENV = {"smc": {"settling_time": 0.5, "overshoot": 2.0}, "fsmc": {"settling_time": 0.7, "overshoot": 9.0},
        "sweep": {"n_failed": 0.0}}

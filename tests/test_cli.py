@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from harness.cli import main
+from harness.cli.main import main
 from harness.errors import InputError
-from harness.parameter_sets import overrides_tag
-from harness.scenarios import load_scenario, parse_scenario
+from harness.inputs.parameter_sets import overrides_tag
+from harness.inputs.scenarios import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 GOOD = (ROOT / "harness" / "scenarios" / "free_motion.toml").read_text()
@@ -121,8 +121,8 @@ def test_run_with_params_reproduces_the_validate_run(tmp_path: Path) -> None:
     import numpy as np
     import pandas as pd
 
-    from harness.master import ClosedLoop
-    from harness.validate import VARIANTS
+    from harness.simulation.excavator import ClosedLoop
+    from harness.reproduction.validate import VARIANTS
 
     assert main(["run", "free_motion_10ms", "--controller", "fsmc", "--params", "boundary_layer",
                  "--out", str(tmp_path)]) == 0

@@ -1,4 +1,4 @@
-"""harness/compare.py: the band comparison on synthetic signals with known answers."""
+"""harness/analysis/compare.py: the band comparison on synthetic signals with known answers."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.compare import BandComparison, _range_extrema, compare_signal, compare_traces, read_reference_csv
+from harness.analysis.compare import BandComparison, _range_extrema, compare_signal, compare_traces, read_reference_csv
 
 T = np.linspace(0.0, 1.0, 1001)
 Y = np.sin(2.0 * math.pi * T)  # range 2, max slope 2*pi

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.crosscheck import crosscheck, replay
+from harness.reproduction.crosscheck import crosscheck, replay
 
 
 def test_crosscheck_export_validates_and_replays(tmp_path: Path) -> None:

@@ -253,7 +253,7 @@ def test_accept_a_design_fmu_against_its_design_file(tmp_path: Path) -> None:
 def test_every_example_design_fmu_passes_its_acceptance(name: str) -> None:
     """Each example's FMUs pass the contract, the law (every output in its own unit: the excavator's s and phi are
     hundreds and millions where u is a fraction of a volt) and the closed loop against the oracle."""
-    from harness.design.acceptance import run_design_acceptance
+    from harness.design.accept import run_design_acceptance
 
     results = run_design_acceptance(ROOT / "dist" / f"{name}.fmu", ROOT / "dist" / f"{name}_plant.fmu",
                                     ROOT / "designs" / f"{name}.toml")

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.design.analysis import design_metrics
-from harness.design.report import section, shipped_scenarios
+from harness.design.metrics import design_metrics
+from harness.design.report_section import section, shipped_scenarios
 from harness.design.scenario import design_system, load_design_scenario, run_design_scenario
 from harness.errors import InputError
 
@@ -87,7 +87,7 @@ def test_bad_design_scenarios(tmp_path: Path, text: str, message: str) -> None:
 
 
 def test_section_renders_tables_with_equal_cells() -> None:
-    from harness.design.report import run_all
+    from harness.design.report_section import run_all
 
     runs = run_all(DIST, ["excavator_linear_step"])
     text = section(runs, {"excavator_linear_step": "figures/x.png"})

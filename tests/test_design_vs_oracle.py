@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from harness.design import load_design
-from harness.design.report import shipped_scenarios
+from harness.design.report_section import shipped_scenarios
 from harness.design.scenario import load_design_scenario, run_design_scenario
 from reference_data import design_oracle as oracle
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.acceptance import _reference_module
-from harness.cli import main
+from harness.reproduction.oracle_checks import _reference_module
+from harness.cli.main import main
 
 loader = _reference_module("digitized_loader.py")
 T = [0.0, 0.25, 0.5, 1.0, 1.5]

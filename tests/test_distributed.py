@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.distributed import Interrupted, chunk_bounds, run_chunks
+from harness.simulation.batches import Interrupted, chunk_bounds, run_chunks
 from harness.errors import InputError
-from harness.native import METRICS, run_batch
-from harness.scenarios import load_scenario
-from harness.sweep import run_sweep
+from harness.simulation.native import METRICS, run_batch
+from harness.inputs.scenarios import load_scenario
+from harness.analysis.sweep import run_sweep
 
 B_HAT = 206294.3672391279
 BOUNDARY_LAYER = {"phi_bl": 50.0, "sigma_phi": 50 * B_HAT}
@@ -109,7 +109,7 @@ def test_native_sweep_equals_python_sweep():
 
 
 def test_sweep_command_engines_write_the_same_runs(tmp_path):
-    from harness.cli import main
+    from harness.cli.main import main
 
     import pandas as pd
 

@@ -11,9 +11,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.master import ClosedLoop
-from harness.parameter_sets import load_parameter_sets
-from harness.scenarios import EXPERIMENT_SCENARIOS, load_scenario
+from harness.simulation.excavator import ClosedLoop
+from harness.inputs.parameter_sets import load_parameter_sets
+from harness.inputs.scenarios import EXPERIMENT_SCENARIOS, load_scenario
 
 SETS = {name: s.controller for name, s in load_parameter_sets().items()}
 

@@ -1,4 +1,4 @@
-"""harness/figures.py: the sliding-line projection is exact on recorded runs; the zoom window; the figures are
+"""harness/reproduction/figures.py: the sliding-line projection is exact on recorded runs; the zoom window; the figures are
 written."""
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.figures import ZOOM_SHARE, paper_layout, zoom_window
-from harness.master import ClosedLoop
-from harness.scenarios import load_scenario
+from harness.reproduction.figures import ZOOM_SHARE, paper_layout, zoom_window
+from harness.simulation.excavator import ClosedLoop
+from harness.inputs.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +47,8 @@ def test_sweep_figure_keeps_its_title(monkeypatch: pytest.MonkeyPatch, tmp_path:
     """The figure's title is the one passed in, not a subplot's heading."""
     import pandas as pd
 
-    from harness import figures
-    from harness.sweep import SweepResult
+    from harness.reproduction import figures
+    from harness.analysis.sweep import SweepResult
 
     env = pd.DataFrame({"time": [0.0, 1.0], **{k: [0.1, 0.1] for k in ("x_ref", "x_nominal", "x_min", "x_max",
                                                                          "x_p05", "x_p95", "u_min", "u_max")}})

@@ -24,9 +24,9 @@ from lxml import etree
 
 from fmu_helpers import ALL_FMU_NAMES, DESIGN_FMU_NAMES, DIST, FMU_NAMES, ROOT
 
-from harness.fmu import FMI_VERSION_ENV, use_fmi_version
-from harness.master import run_scenario
-from harness.scenarios import available, load_scenario
+from harness.simulation.fmu import FMI_VERSION_ENV, use_fmi_version
+from harness.simulation.excavator import run_scenario
+from harness.inputs.scenarios import available, load_scenario
 
 H = 1e-3
 TYPES = {"Real": "Float64", "Integer": "Int32"}

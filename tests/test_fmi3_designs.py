@@ -1,6 +1,6 @@
 """The design scenarios (designs/scenarios/) on the FMI 3.0 twins of the design FMUs (dist/fmi3/NAME.fmu and
 NAME_plant.fmu, whose vectors and matrices are FMI 3.0 arrays): the harness names their elements by the FMI 2.0
-names (harness/fmi3_elements.py), and every run equals the FMI 2.0 run bit for bit; setting one element writes the
+names (harness/simulation/fmi3_elements.py), and every run equals the FMI 2.0 run bit for bit; setting one element writes the
 whole array without disturbing the others; a bad element name is one InputError; `run-design --fmi 3` writes the
 CSV of `--fmi 2` byte for byte and `accept --design --fmi 3` gives the verdicts of --fmi 2 on the twins."""
 from __future__ import annotations
@@ -18,11 +18,11 @@ from fmpy import read_model_description
 
 from fmu_helpers import DIST, ROOT
 
-from harness.design.report import shipped_scenarios
+from harness.design.report_section import shipped_scenarios
 from harness.design.scenario import design_system, load_design_scenario, run_design_scenario
 from harness.errors import InputError
-from harness.fmi3_elements import element_table, scalar_outputs
-from harness.fmu import FMI_VERSION_ENV, Fmu, use_fmi_version
+from harness.simulation.fmi3_elements import element_table, scalar_outputs
+from harness.simulation.fmu import FMI_VERSION_ENV, Fmu, use_fmi_version
 from harness.simulation.master import Master
 
 CONTROLLERS = {"smc": {"fuzzy_mode": 0}, "design": {}}

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from harness.errors import InputError
-from harness.master import SYSTEM, ClosedLoop
-from harness.scenarios import load_scenario
+from harness.simulation.excavator import SYSTEM, ClosedLoop
+from harness.inputs.scenarios import load_scenario
 from harness.simulation.master import Master
 from harness.simulation.system import Column, Component, Connection, Input, Port, System
 

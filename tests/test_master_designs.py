@@ -1,11 +1,11 @@
-"""The closed-loop system of a design's two FMUs (harness.simulation.designs), run by the generic master on fake
+"""The closed-loop system of a design's two FMUs (harness.simulation.design_system), run by the generic master on fake
 FMUs with the design FMUs' variable names (the real ones are built from designs/*.toml by build_fmu.py --design)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from harness.simulation.designs import design_system, write_system
+from harness.simulation.design_system import design_system, write_system
 from harness.simulation.master import Master
 from harness.simulation.ssd import read_ssd
 from harness.simulation.system import load_system

@@ -1,6 +1,6 @@
 """The generic master (harness.simulation.master) against a frozen copy of the excavator loop it replaced.
 
-FrozenClosedLoop below is harness/master.py's ClosedLoop as it was before the generic engine existed (copied
+FrozenClosedLoop below is harness/simulation/excavator.py's ClosedLoop as it was before the generic engine existed (copied
 verbatim, only renamed): the loop wired to hydraulic_axis.fmu + fsmc.fmu by name. Every paper scenario is run
 with both controllers, with the literal constants and with a boundary layer (phi_bl = 50 m/s2, sigma_phi =
 50 b_hat), by the frozen loop and by today's ClosedLoop (a thin layer over the engine and the wiring
@@ -18,9 +18,9 @@ import pandas as pd
 import pytest
 
 from harness.errors import InputError
-from harness.fmu import FIRST_FAILING_STATUS, Fmu
-from harness.master import DIST, ClosedLoop, RunResult
-from harness.scenarios import SIMULATION_SCENARIOS, Scenario, load_scenario
+from harness.simulation.fmu import FIRST_FAILING_STATUS, Fmu
+from harness.simulation.excavator import DIST, ClosedLoop, RunResult
+from harness.inputs.scenarios import SIMULATION_SCENARIOS, Scenario, load_scenario
 
 CONTROLLERS = {"smc": 0, "fsmc": 1}
 PLANT_OUT = ("x", "v", "a", "p_L")

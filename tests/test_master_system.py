@@ -11,8 +11,8 @@ import pytest
 from lxml import etree
 
 from harness.errors import InputError
-from harness.master import SYSTEM, SYSTEM_FILE, ClosedLoop, scenario_signals, scenario_start_values
-from harness.scenarios import load_scenario
+from harness.simulation.excavator import SYSTEM, SYSTEM_FILE, ClosedLoop, scenario_signals, scenario_start_values
+from harness.inputs.scenarios import load_scenario
 from harness.simulation.master import Master, feedthrough_order
 from harness.simulation.ssd import MASTER_ANNOTATION, NS, parse_ssd, read_ssd, render_ssd
 from harness.simulation.system import (Column, Component, Connection, Input, Port, System, available_systems,

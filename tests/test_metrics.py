@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import metrics
+from harness.analysis import metrics
 
 
 def test_segments_split_on_reference_changes_and_drop_short_tail() -> None:

@@ -6,12 +6,12 @@ import ctypes
 import numpy as np
 import pytest
 
-from harness.master import ClosedLoop
-from harness.metrics import compute_metrics
-from harness.native import METRICS, library, native_system, run_batch
-from harness.native_plan import build_plan
-from harness.scenarios import PAPER_SCENARIOS, load_scenario
-from harness.master import CONTROLLER, scenario_signals
+from harness.simulation.excavator import ClosedLoop
+from harness.analysis.metrics import compute_metrics
+from harness.simulation.native import METRICS, library, native_system, run_batch
+from harness.simulation.native_plan import build_plan
+from harness.inputs.scenarios import PAPER_SCENARIOS, load_scenario
+from harness.simulation.excavator import CONTROLLER, scenario_signals
 
 B_HAT = 206294.3672391279
 LAWS = {"literal": {}, "boundary_layer": {"phi_bl": 50.0, "sigma_phi": 50 * B_HAT}}
@@ -69,7 +69,7 @@ def test_failing_call_mid_batch_reports_fmu_message_and_batch_goes_on():
     the FMU's message, and the batch still returns one row per run."""
     native = native_system()
     scenario = load_scenario("free_motion")
-    from harness import native as module
+    from harness.simulation import native as module
 
     plan = build_plan(native.system, native.vrs(), scenario.times(), scenario_signals(scenario),
                       scenario.plant_step, {CONTROLLER: scenario.controller_period})
@@ -112,7 +112,7 @@ def test_native_runs_a_design_system_bit_for_bit():
     from pathlib import Path
 
     from harness.design.scenario import design_system, load_design_scenario, run_design_scenario
-    from harness.native import NativeSystem, with_exogenous
+    from harness.simulation.native import NativeSystem, with_exogenous
 
     dist = Path(__file__).resolve().parents[1] / "dist"
     scenario = load_design_scenario("excavator_linear_step")

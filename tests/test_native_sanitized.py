@@ -15,10 +15,10 @@ FLAGS = ["-std=c99", "-O1", "-g", "-fPIC", "-Wall", "-Wextra", "-Wpedantic", "-W
          "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-shared"]
 DRIVER = """
 from pathlib import Path
-from harness import native
-from harness.master import CONTROLLER, scenario_signals
-from harness.native_plan import build_plan
-from harness.scenarios import load_scenario
+from harness.simulation import native
+from harness.simulation.excavator import CONTROLLER, scenario_signals
+from harness.simulation.native_plan import build_plan
+from harness.inputs.scenarios import load_scenario
 
 runner = Path({runner!r})
 scenario = load_scenario("digging_10ms")

@@ -1,4 +1,4 @@
-"""harness/progress.py: one line per phase with its time off a terminal, a bar per phase on one."""
+"""harness/output/progress.py: one line per phase with its time off a terminal, a bar per phase on one."""
 from __future__ import annotations
 
 import io
@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from harness.progress import Phases
+from harness.output.progress import Phases
 
 
 def test_one_line_per_phase_with_its_time_off_a_terminal() -> None:

@@ -1,4 +1,4 @@
-"""The quote checker (harness/quotes.py, `fsmc-harness quotes`): it finds every quote of reference_data/, accepts
+"""The quote checker (harness/reproduction/quotes.py, `fsmc-harness quotes`): it finds every quote of reference_data/, accepts
 a text that holds them all, and names a quote the text lacks. Against the real paper it runs only where the
 user names a copy (FSMC_PAPER; .ci/run does): the project does not ship the paper."""
 from __future__ import annotations
@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from harness import quotes
-from harness.cli import main
+from harness.reproduction import quotes
+from harness.cli.main import main
 from harness.paths import paper_file
 
 

@@ -42,11 +42,11 @@ def test_console_command_works_from_any_directory(tmp_path: Path) -> None:
 
 
 def test_sample_period_table_of_the_docs_is_what_the_harness_master_gives() -> None:
-    """docs/using-the-fmu.md measures its sample-period table with harness.master.ClosedLoop; two of its rows."""
+    """docs/using-the-fmu.md measures its sample-period table with harness.simulation.excavator.ClosedLoop; two of its rows."""
     import dataclasses
 
-    from harness.master import ClosedLoop
-    from harness.scenarios import load_scenario
+    from harness.simulation.excavator import ClosedLoop
+    from harness.inputs.scenarios import load_scenario
 
     docs = (ROOT / "docs" / "using-the-fmu.md").read_text(encoding="utf-8")
     scenario = dataclasses.replace(load_scenario("free_motion"), duration=1.0)

@@ -12,7 +12,7 @@ import pytest
 
 from harness.paths import paper_file
 
-from harness.compare import compare_signal, read_reference_csv
+from harness.analysis.compare import compare_signal, read_reference_csv
 from reference_data import digitized_loader as D
 from reference_data import generate_ideal_sliding as G
 from reference_data import oracle as O

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from harness.report import PARAMETER_SETS_FILE, cell, run_command, sweep_command, table
-from harness.results import csv_metadata_path, read_csv_units, read_run_json
-from harness.scenarios import PAPER_SCENARIOS, load_scenario
-from harness.validate import VARIANTS
+from harness.reproduction.report import PARAMETER_SETS_FILE, cell, run_command, sweep_command, table
+from harness.output.results import csv_metadata_path, read_csv_units, read_run_json
+from harness.inputs.scenarios import PAPER_SCENARIOS, load_scenario
+from harness.reproduction.validate import VARIANTS
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = 3

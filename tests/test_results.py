@@ -1,5 +1,5 @@
-"""harness/results.py: strict JSON with a documented null for infinite metrics, and read back; the CSV sidecars
-that give every column's unit; harness/endstops.py."""
+"""harness/output/results.py: strict JSON with a documented null for infinite metrics, and read back; the CSV sidecars
+that give every column's unit; harness/analysis/endstops.py."""
 from __future__ import annotations
 
 import csv
@@ -11,9 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.endstops import end_stop_contact
-from harness.master import UNITS, RunResult
-from harness.results import (UNBOUNDED_METRICS, csv_metadata_path, read_csv_units, read_metrics, read_run_json,
+from harness.analysis.endstops import end_stop_contact
+from harness.simulation.excavator import UNITS, RunResult
+from harness.output.results import (UNBOUNDED_METRICS, csv_metadata_path, read_csv_units, read_metrics, read_run_json,
                              write_json, write_run)
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from harness.errors import InputError
-from harness.parameter_sets import PARAMETER_SETS_FILE, load_parameter_sets
-from harness.schema_docs import DOCUMENTS
+from harness.inputs.parameter_sets import PARAMETER_SETS_FILE, load_parameter_sets
+from harness.inputs.format_docs import DOCUMENTS
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.cli import main
+from harness.cli.main import main
 from harness.study import claim, diagnosis, pareto, rule, run, space
-from harness.study.command import points_for
+from harness.study.parts import points_for
 
 
 def test_pareto_mask_keeps_exactly_the_non_dominated_points() -> None:
@@ -143,7 +143,7 @@ def test_stable_design_survives_the_largest_gain_errors_where_the_report_setting
     """Digging (one 4 s period, 1 ms) on the three draws of digging's [sweep] with the largest E: the report's
     FSMC boundary layer (phi_bl = 50, sigma_phi = 50 b_hat) fails on each of them, the stable design (b_hat raised to
     1.3 b_hat, phi_bl = 100, sigma_phi = 100 b_hat', k_eff 0.56 of the bound for it) on none."""
-    from harness.study.command import DIAGNOSIS_SETTINGS
+    from harness.study.parts import DIAGNOSIS_SETTINGS
     from harness.study.evaluate import RunSpec, evaluate
 
     draws = diagnosis.draw_table(run.load_scenario("digging")).sort_values("E").tail(3)
@@ -170,7 +170,7 @@ def test_rule_prediction_categories() -> None:
 def test_native_and_python_engines_give_the_same_metrics() -> None:
     """The study's two engines on a small mixed batch (two scenarios, both controllers, plant draws): every column
     equal, u_hf_power_fraction to 1e-12 (the native runner computes it by a direct DFT)."""
-    from harness.scenarios import load_scenario
+    from harness.inputs.scenarios import load_scenario
     from harness.study.evaluate import RunSpec, evaluate
 
     free, dig = load_scenario("free_motion_10ms"), load_scenario("digging")

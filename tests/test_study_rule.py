@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.scenarios import load_scenario
+from harness.inputs.scenarios import load_scenario
 from harness.study import rule
 from harness.study.diagnosis import classify_outcome
 from harness.study.evaluate import RunSpec, evaluate
@@ -63,7 +63,7 @@ def test_sgn_limit_cycle_amplitude() -> None:
 def test_literal_smc_limit_cycle_matches_the_exact_amplitude() -> None:
     """The literal SMC (pure sgn) at 1 ms, nominal plant: the rms of s over the last second is within 15 % of the
     exact period-2T amplitude, and s flips sign at every sample."""
-    from harness.master import ClosedLoop
+    from harness.simulation.excavator import ClosedLoop
 
     with ClosedLoop() as loop:
         frame = loop.run(load_scenario("free_motion"), "smc").frame

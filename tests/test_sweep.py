@@ -1,4 +1,4 @@
-"""harness/sweep.py: the progress counts the drawn runs (not the nominal one) under the parameter set's label;
+"""harness/analysis/sweep.py: the progress counts the drawn runs (not the nominal one) under the parameter set's label;
 every column of the sweep's CSVs has a unit in its sidecar; end-stop contact per run."""
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from harness import sweep as sweep_module
-from harness.results import read_csv_units, write_sweep
-from harness.scenarios import load_scenario
+from harness.analysis import sweep as sweep_module
+from harness.output.results import read_csv_units
+from harness.inputs.scenarios import load_scenario
+from harness.analysis.sweep import write_sweep
 
 
 class RecordingBar:

@@ -1,4 +1,4 @@
 """Section II as a product: design files (designs/NAME.toml) -> checked matrices -> controller and plant FMUs."""
-from .synthesis import Design, load_design
+from harness.design.synthesis import Design, load_design
 
 __all__ = ["Design", "load_design"]

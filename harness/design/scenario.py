@@ -20,14 +20,15 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from ..errors import InputError
-from ..schema import Strict, load_toml
-from ..simulation.master import Master, Recording
-from ..simulation import designs
-from ..simulation.system import System
-from .synthesis import Design, load_design
+from harness import paths
+from harness.errors import InputError
+from harness.inputs.schema import Strict, load_toml
+from harness.simulation.master import Master, Recording
+from harness.simulation import design_system as designs
+from harness.simulation.system import System
+from harness.design.synthesis import Design, load_design
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = paths.ROOT
 DESIGNS = ROOT / "designs"
 SCENARIOS = DESIGNS / "scenarios"
 
@@ -144,7 +145,7 @@ class DesignScenario:
 
 
 def design_system(design: Design, plant_step: float, controller_period: float) -> System:
-    """The closed loop of a design's two FMUs (harness.simulation.designs, the wiring in this module's docstring);
+    """The closed loop of a design's two FMUs (harness.simulation.design_system, the wiring in this module's docstring);
     InputError if the controller period is not an integer multiple of the plant step."""
     try:
         return designs.design_system(design.name, design.n, design.m, plant_step, controller_period)

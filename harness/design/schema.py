@@ -1,6 +1,6 @@
 """The design file `designs/NAME.toml`: its schema (the tables and keys of Section II's design inputs).
 
-Every table forbids unknown keys (harness.schema.Strict); shapes and values that need the whole file (n, m,
+Every table forbids unknown keys (harness.inputs.schema.Strict); shapes and values that need the whole file (n, m,
 which fuzzy parameters a law uses) are checked in harness.design.synthesis, which names the file and key too.
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from ..schema import Strict
+from harness.inputs.schema import Strict
 
 Matrix = list[list[float]]
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .synthesis import Design
-from .uncertainty import UncertainModel
+from harness.design.synthesis import Design
+from harness.design.uncertainty import UncertainModel
 
 
 def _matrix_text(name: str, M: np.ndarray) -> list[str]:

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from scipy import linalg, signal
 
-from ..errors import InputError
-from ..schema import load_toml
-from .schema import DesignFile
+from harness.errors import InputError
+from harness.inputs.schema import load_toml
+from harness.design.schema import DesignFile
 
 #: The smallest reciprocal condition number of CB accepted (the controller FMU uses the same limit).
 RCOND_MIN = 1e-12

@@ -17,7 +17,7 @@ Before initialization each component gets its start values, then every exogenous
 The master names no variable of any FMU: everything comes from the System. The FMI calls go through raw
 entry points (Fmu.fast) with ctypes arrays built once per run, so a step costs little more than the FMUs.
 
-A component is addressed through a small interface (harness.fmu.Fmu implements it): vr(name), fast(function),
+A component is addressed through a small interface (harness.simulation.fmu.Fmu implements it): vr(name), fast(function),
 handle, error(what), initialize(start_values), reset(); optional: variables and model_description, used to
 check causalities, units and the evaluation order against direct feedthrough.
 """
@@ -32,10 +32,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..errors import InputError
-from ..fmi3_elements import scalar_outputs
-from ..fmu import FIRST_FAILING_STATUS, Fmu
-from .system import TIME, Component, Connection, Port, System
+from harness.errors import InputError
+from harness.simulation.fmi3_elements import scalar_outputs
+from harness.simulation.fmu import FIRST_FAILING_STATUS, Fmu
+from harness.simulation.system import TIME, Component, Connection, Port, System
 
 __all__ = ["Master", "Recording", "FmuLike", "component_ratios", "check_bindings", "feedthrough_order",
            "recorded_units"]
@@ -142,7 +142,7 @@ def recorded_units(system: System, fmus: Mapping[str, object]) -> dict[str, str]
 
 def _feeds_through(system: System, link: Connection, description: object) -> str | None:
     """The first output of link's target component that the master reads and that depends directly on link's
-    input (ModelStructure in FMI 2.0 names, harness.fmi3_elements.scalar_outputs; no dependencies attribute means
+    input (ModelStructure in FMI 2.0 names, harness.simulation.fmi3_elements.scalar_outputs; no dependencies attribute means
     all inputs), or None."""
     read = set(_read_outputs(system, link.target.component))
     for name, deps in scalar_outputs(description):

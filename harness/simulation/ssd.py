@@ -24,8 +24,8 @@ from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
-from ..errors import InputError
-from .system import TIME, Column, Component, Connection, Input, Port, System
+from harness.errors import InputError
+from harness.simulation.system import TIME, Column, Component, Connection, Input, Port, System
 
 __all__ = ["NS", "MASTER_ANNOTATION", "render_ssd", "read_ssd", "parse_ssd", "validate_xml", "xml_bytes",
            "unit_elements", "merged_units", "SsdError"]

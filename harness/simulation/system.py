@@ -42,8 +42,9 @@ from typing import Mapping, Union
 
 from pydantic import Field
 
-from ..errors import InputError
-from ..schema import Strict, load_toml
+from harness.errors import InputError
+from harness.paths import SYSTEMS_DIR
+from harness.inputs.schema import Strict, load_toml
 
 __all__ = ["Port", "Component", "Connection", "Input", "Column", "System", "load_system", "system_from_data",
            "to_toml", "named_system", "available_systems", "TIME", "ARROW", "SYSTEMS_DIR"]
@@ -51,7 +52,6 @@ __all__ = ["Port", "Component", "Connection", "Input", "Column", "System", "load
 TIME = "time"
 """The record source (and column) holding the communication points t_k."""
 ARROW = "->"
-SYSTEMS_DIR = Path(__file__).resolve().parent.parent / "systems"
 """The shipped wiring files, harness/systems/<name>.toml."""
 
 

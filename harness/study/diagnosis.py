@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..scenarios import Scenario
-from ..sweep import TABLE_I, draw_parameters, matrix_entries, nominal_parameters
-from . import rule
-from .evaluate import RunSpec, evaluate
+from harness.inputs.scenarios import Scenario
+from harness.analysis.sweep import TABLE_I, draw_parameters, matrix_entries, nominal_parameters
+from harness.study import rule
+from harness.study.evaluate import RunSpec, evaluate
 
 #: Distance to an end stop (0 or L = 0.442 m) that counts as reaching it [m].
 END_STOP_MARGIN = 1e-3
@@ -46,7 +46,7 @@ def classify_outcome(row: pd.Series) -> str:
 
 
 def draw_table(scenario: Scenario, runs: int | None = None, seed: int | None = None) -> pd.DataFrame:
-    """The scenario's swept draws (harness.sweep.draw_parameters, as run_sweep draws them): one row per draw with
+    """The scenario's swept draws (harness.analysis.sweep.draw_parameters, as run_sweep draws them): one row per draw with
     each swept parameter as a factor of its nominal value (column f_<name>), the entries a1, a2, a3, b of (29),
     E = b / b_hat - 1, the input-gain error the sampled loop sees, and E_v = (b / b_hat) / (a2 / a2_hat) - 1, the error
     of the valve's velocity gain b / a2 (beta and M cancel in it), which sets the robustness bound."""

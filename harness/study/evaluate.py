@@ -1,8 +1,8 @@
 """The study's one link to a simulation engine: evaluate(batch) -> one row of metrics per run.
 
 Two engines give the same table (the columns of RESULT_COLUMNS): "native" (the default), the C batch runner of
-harness/native.py in chunks on a local process pool (harness.distributed.run_chunks), each chunk's traces reduced
-to metrics as it arrives; and "python", the reference loop in the process pool of harness.sweep (worker_pool /
+harness/simulation/native.py in chunks on a local process pool (harness.simulation.batches.run_chunks), each chunk's traces reduced
+to metrics as it arrives; and "python", the reference loop in the process pool of harness.analysis.sweep (worker_pool /
 run_in_worker, one ClosedLoop per worker), each run reduced inside its worker. The native runner reproduces the
 Python master bit for bit (tests/test_native.py), so both engines give the same metrics (u_hf_power_fraction to
 2e-14).
@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..errors import InputError
-from ..metrics import compute_metrics, segments
-from ..scenarios import Scenario
-from ..sweep import run_in_worker, worker_pool
+from harness.errors import InputError
+from harness.analysis.metrics import compute_metrics, segments
+from harness.inputs.scenarios import Scenario
+from harness.analysis.sweep import run_in_worker, worker_pool
 
 #: Share of each segment, at its end, over which tail_flip_share looks for an oscillation.
 TAIL_SHARE = 0.5
@@ -90,7 +90,7 @@ NATIVE_CHUNK = 100
 
 def _native(batch: Sequence[RunSpec], jobs: int | None) -> list[dict]:
     """The batch by the native runner: runs of one scenario and controller together, in chunks of NATIVE_CHUNK."""
-    from ..distributed import run_chunks
+    from harness.simulation.batches import run_chunks
 
     rows: list[dict | None] = [None] * len(batch)
     groups: dict[tuple[int, str], list[int]] = {}
@@ -118,7 +118,7 @@ def evaluate(batch: Sequence[RunSpec], pool: ProcessPoolExecutor | None = None, 
              engine: str = "native") -> pd.DataFrame:
     """Metrics of every run of the batch, one row per spec in batch order, columns RESULT_COLUMNS (metrics NaN for
     an incomplete run). engine "native": the C batch runner; "python": the reference loop, in `pool` (a
-    harness.sweep.worker_pool) if given, else in a pool of its own."""
+    harness.analysis.sweep.worker_pool) if given, else in a pool of its own."""
     if engine == "native":
         return pd.DataFrame(_native(batch, jobs), columns=list(RESULT_COLUMNS))
     own = pool is None

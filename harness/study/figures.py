@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from .pareto import front  # noqa: E402
+from harness.study.pareto import front  # noqa: E402
 
 COLOURS = {"smc": "tab:blue", "fsmc": "tab:red", "fsmc_sgn": "tab:purple", "fsmc24": "tab:green",
            "fsmc25": "tab:orange"}

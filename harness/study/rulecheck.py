@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..scenarios import load_scenario
-from . import rule
-from .diagnosis import classify_outcome
-from .evaluate import RunSpec, evaluate
-from .summary import observed_oscillation
+from harness.inputs.scenarios import load_scenario
+from harness.study import rule
+from harness.study.diagnosis import classify_outcome
+from harness.study.evaluate import RunSpec, evaluate
+from harness.study.summary import observed_oscillation
 
 GAIN_ERRORS = (-0.3, 0.0, 0.3)
 CASES = {"1ms": "free_motion", "10ms": "free_motion_10ms"}

@@ -22,11 +22,11 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from ..scenarios import Scenario, load_scenario
-from ..sweep import worker_pool
-from . import rule, space
-from .diagnosis import FAILED, classify_outcome, draw_table
-from .evaluate import RunSpec, evaluate
+from harness.inputs.scenarios import Scenario, load_scenario
+from harness.analysis.sweep import worker_pool
+from harness.study import rule, space
+from harness.study.diagnosis import FAILED, classify_outcome, draw_table
+from harness.study.evaluate import RunSpec, evaluate
 
 #: (scenario label, controller period label) -> scenario file.
 SCENARIOS = {("free_motion", "1ms"): "free_motion", ("free_motion", "10ms"): "free_motion_10ms",

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import qmc
 
-from . import rule
+from harness.study import rule
 
 #: name -> (low, high) of each log-uniform factor.
 RANGES: dict[str, tuple[float, float]] = {

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import rule
-from .pareto import PAIRS, beats, front
-from .run import PERIODS
-from .space import RANGES
+from harness.study import rule
+from harness.study.pareto import PAIRS, beats, front
+from harness.study.run import PERIODS
+from harness.study.space import RANGES
 
 BASELINE = "smc"
 

@@ -7,7 +7,7 @@
  *
  * --wire lists 11 value references: plant x, v, a; controller x_ref, v_ref, a_ref, x, v, a; controller u; plant u.
  * --c / --ci / --p set a controller Real / controller Integer / plant Real start value before initialization.
- * The master is the harness's (harness/master.py): at each communication point t_k = k h the plant outputs x, v, a
+ * The master is the harness's (harness/simulation/excavator.py): at each communication point t_k = k h the plant outputs x, v, a
  * and the constant reference go to the controller, its u to the plant, then both step by h.
  * --save K FILE: after the outputs at t_K are printed, both FMU states are serialized into FILE (and the run goes
  * on). --restore FILE: after initialization both states are deserialized from FILE and the run continues at step K.

@@ -1,0 +1,1 @@
+"""Benchmarks: the FMUs, the harness loop, the native runner, batches and Dask, timed and counted."""

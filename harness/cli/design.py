@@ -1,0 +1,101 @@
+"""The `design` sub-command of the harness CLI."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from harness.errors import InputError
+from harness.design.summary import summary
+from harness.design.synthesis import load_design
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register `design FILE [--at E1,E2,...]`."""
+    p = sub.add_parser("design", help="check a design file and print C, K_E, CB, eigenvalues, gains and bounds")
+    p.add_argument("file", type=Path, help="a design file, e.g. designs/excavator.toml")
+    p.add_argument("--at", default=None, metavar="E1,E2,...",
+                   help="the error e = x - x_ref at which to print the switching gain (default: e = (1, 0, ...))")
+    p.set_defaults(func=cmd_design)
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    design = load_design(args.file)
+    at = None
+    if args.at is not None:
+        try:
+            at = np.array([float(v) for v in args.at.split(",")])
+        except ValueError:
+            raise InputError(f"--at {args.at!r}: expected {design.n} comma-separated numbers") from None
+        if at.shape != (design.n,) or not np.all(np.isfinite(at)):
+            raise InputError(f"--at {args.at!r}: expected {design.n} finite comma-separated numbers")
+    print(summary(design, at), end="")
+    return 0
+
+
+def add_run_parser(sub: argparse._SubParsersAction) -> None:
+    """Register `run-design SCENARIO [--controller smc|design] [--set NAME=VALUE ...] [--out DIR] [--fmi 2|3]`."""
+    p = sub.add_parser("run-design", help="run a design scenario (designs/scenarios/) on the design's FMUs")
+    p.add_argument("scenario", help="design scenario name (designs/scenarios/NAME.toml) or path")
+    p.add_argument("--controller", choices=["smc", "design"], default="design",
+                   help="'smc': fuzzy_mode 0; 'design': the design file's fuzzy law (default)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="controller start value by FMI name, e.g. 'phi_bl[1]=0.1' (repeatable)")
+    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
+    p.add_argument("--fmi", type=int, choices=[2, 3], default=2,
+                   help="FMI version of the FMUs (3: the FMI 3.0 twins in fmi3/ of the FMU folder, array elements "
+                        "addressed by their FMI 2.0 names)")
+    p.set_defaults(func=cmd_run_design)
+
+
+def _overrides(items: list[str], controller: str) -> dict[str, float | int]:
+    out: dict[str, float | int] = {"fuzzy_mode": 0} if controller == "smc" else {}
+    for item in items:
+        name, eq, text = item.partition("=")
+        if not eq or not name.strip():
+            raise InputError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(f"--set {item!r}: '{text}' is not a number") from None
+        if not np.isfinite(value):
+            raise InputError(f"--set {item!r}: '{text}' is not finite")
+        name = name.strip()
+        if name == "fuzzy_mode" and controller == "smc" and value != 0:
+            raise InputError(f"--set {item!r} contradicts --controller smc (fuzzy_mode 0)")
+        out[name] = int(value) if name in ("fuzzy_mode", "switching_mode") else value
+    return out
+
+
+def cmd_run_design(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from harness.simulation.fmu import use_fmi_version, versioned_path
+    from harness.paths import dist_dir
+    from harness.output.results import atomic_write, write_csv_metadata
+    from harness.design.metrics import METRIC_UNITS, design_metrics
+    from harness.design.scenario import load_design_scenario, run_design_scenario
+
+    use_fmi_version(args.fmi)
+    scenario = load_design_scenario(args.scenario)
+    dist = dist_dir()
+    for name in (scenario.design.name, f"{scenario.design.name}_plant"):
+        path = versioned_path(dist / f"{name}.fmu")
+        if not path.is_file():
+            raise InputError(f"{path} is missing: build it with `python build_fmu.py --design {scenario.design.path}`")
+    rec = run_design_scenario(scenario, dist, _overrides(args.set, args.controller))
+    frame = pd.DataFrame({k: v[:rec.rows] for k, v in rec.columns.items()})
+    suffix = "" if rec.complete else ".incomplete"
+    path = args.out / "design_runs" / f"{scenario.name}_{args.controller}{suffix}.csv"
+    atomic_write(path, lambda f: frame.to_csv(f, index=False, float_format="%.17g"))
+    units = {c: rec.units.get(c) or "-" for c in frame.columns}  # a design's states carry no units: "-"
+    write_csv_metadata(path, list(frame.columns), units, title=f"design scenario {scenario.name}")
+    print(f"{scenario.name} / {args.controller}: {rec.rows} samples -> {path}")
+    if not rec.complete:
+        print(f"run incomplete: {rec.error}", file=sys.stderr)
+        return 1
+    for key, value in design_metrics(rec, scenario.design.n, scenario.design.m, scenario.step_times(), scenario.design.phi_bl).items():
+        print(f"  {key:26s} {value:12.6g} {METRIC_UNITS[key]}")
+    return 0

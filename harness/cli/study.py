@@ -1,0 +1,54 @@
+"""The `study` command: its options, checked, then the part it names (harness/study/parts.py). Light: the
+simulation modules are imported only once the command runs, after --dist is applied."""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+from harness.cli.common import ensure_fmus
+from harness.errors import InputError
+from harness.study import space
+
+DEFAULT_OUT = Path("out") / "study"
+DEFAULT_SEED = 2001
+DEFAULT_RUNS = 10_000
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Check the numeric options, then dispatch on --part."""
+    from harness.study import parts
+
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs}: must be >= 1")
+    if args.points < 2:
+        raise InputError(f"--points {args.points}: must be >= 2")
+    ensure_fmus()
+    if args.part == "rule-check":
+        return parts.rule_check(args)
+    if args.part == "diagnosis":
+        return parts.diagnose(args)
+    return parts.explore(args)
+
+
+def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], int] = int) -> None:
+    """Register the `study` sub-command (positive_int: the CLI's argparse type for counts >= 1)."""
+    p = sub.add_parser("study", help="design-space study of SMC and FSMC (Pareto fronts), the sampling rule's check, "
+                                     "the +-30 %% sweep diagnosis")
+    p.add_argument("--part", choices=["explore", "rule-check", "diagnosis"], default="explore")
+    p.add_argument("--runs", type=positive_int, default=DEFAULT_RUNS, help="the least total runs of the study "
+                   f"(default {DEFAULT_RUNS}); the design points per variant follow from it")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    p.add_argument("--draws", type=int, default=2, help="sweep draws per design point besides the nominal plant")
+    p.add_argument("--variants", default=",".join(space.VARIANTS), help="comma-separated subset of "
+                   + ", ".join(space.VARIANTS))
+    p.add_argument("--scenarios", default="free_motion,digging")
+    p.add_argument("--periods", default="1ms,10ms")
+    p.add_argument("--points", type=int, default=24, help="rule-check: slopes per (period, E)")
+    p.add_argument("--jobs", type=int, default=None)
+    p.add_argument("--engine", choices=["native", "python"], default="native",
+                   help="the C batch runner (default) or the reference Python master loop")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.set_defaults(func=cmd_study)
+
+

@@ -1,0 +1,186 @@
+"""Acceptance checks of a design FMU against its design file (`fsmc-harness accept --design FILE`):
+
+* interface contract: the controller FMU declares, for the design's n and m, the inputs x[i], x_ref[i], dx_ref[i],
+  the outputs u[j], u_eq[j], u_sw[j], u_fuzzy[j], s[j], phi[j], the parameters and the calculated K_E[j,i]; the
+  plant FMU the inputs u[j], w[i] and the outputs x[i] (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
+* law vs oracle: for a seeded sequence of random inputs (stepped, so that Delta s of (24) is exercised), every
+  output equals the independent oracle's law (reference_data/design_oracle.py, with the design's C) to 1e-9 of its
+  own scale (output_scales: the largest term of (28) for u and its terms, the magnitudes of the terms of s and
+  phi for those), in every fuzzy mode;
+* closed loop vs oracle: every design scenario of the design (designs/scenarios/), run on the two FMUs by the
+  generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state, and the
+  plant's next state the oracle's exact discretisation, to 1e-9 (relative).
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from harness.reproduction.oracle_checks import CheckResult
+from harness.simulation.fmi3_elements import scalar_variables
+from harness.simulation.fmu import Fmu, read_fmu_description
+from harness.design.scenario import SCENARIOS, DesignScenario, load_design_scenario, run_design_scenario
+from harness.design.synthesis import Design, load_design
+
+OUTPUTS = ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi")
+TOLERANCE = 1e-9
+
+
+def _oracle():
+    from reference_data import design_oracle
+
+    return design_oracle
+
+
+def _channel(values: dict, key: str, default: np.ndarray, m: int) -> np.ndarray:
+    return np.array([values.get(f"{key}[{j + 1}]", default[j]) for j in range(m)])
+
+
+def oracle_design(design: Design, fuzzy_mode: int, controller: dict | None = None):
+    """The oracle's Design for this design file, with our C (C is not unique for m > 1, Remark 2), the fuzzy law
+    of fuzzy_mode and any controller start-value overrides of phi_bl and sigma_phi."""
+    oracle, controller = _oracle(), dict(controller or {})
+    law = {0: "none", 1: "tanh", 2: "gamma_delta", 3: "gamma"}[fuzzy_mode]
+    model = oracle.load_design(design.path)
+    return dataclasses.replace(model, C=design.C, fuzzy=law,
+                               phi_bl=_channel(controller, "phi_bl", design.phi_bl, design.m),
+                               sigma_phi=_channel(controller, "sigma_phi", design.fuzzy["sigma_phi"], design.m))
+
+
+def check_contract(controller: Path, plant: Path, design: Design) -> CheckResult:
+    """The two FMUs declare the design interface for n, m (one line listing what is missing or wrong)."""
+    n, m = design.n, design.m
+    want = {("input", f"{name}[{i}]") for name in ("x", "x_ref", "dx_ref") for i in range(1, n + 1)}
+    want |= {("output", f"{name}[{j}]") for name in OUTPUTS for j in range(1, m + 1)}
+    want |= {("calculatedParameter", f"K_E[{j},{i}]") for j in range(1, m + 1) for i in range(1, n + 1)}
+    want |= {("parameter", name) for name in ("fuzzy_mode", "switching_mode", "epsilon")}
+    plant_want = {("input", f"u[{j}]") for j in range(1, m + 1)} | {("input", f"w[{i}]") for i in range(1, n + 1)}
+    plant_want |= {("output", f"x[{i}]") for i in range(1, n + 1)}
+    problems = []
+    for fmu, wanted in ((controller, want), (plant, plant_want)):
+        declared = {(v.causality, name) for name, v in scalar_variables(read_fmu_description(fmu), fmu.name).items()}
+        missing = sorted(wanted - declared, key=lambda cv: cv[1])
+        if missing:
+            problems.append(f"{fmu.name} lacks {len(missing)} variables, e.g. {missing[0][0]} '{missing[0][1]}'")
+    summary = (f"{controller.name} and {plant.name} declare the interface of design '{design.name}' (n = {n}, m = {m})"
+               if not problems else "; ".join(problems))
+    return CheckResult(f"interface contract (design {design.name})", not problems, summary)
+
+
+def output_scales(design: Design, law, x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
+    """The magnitude each of the law's outputs (in OUTPUTS order, m values each) is compared with, in its own unit:
+    the largest control term (u_eq, u_sw, u_fuzzy) for u and the terms; for s = C (x - x_ref) the sum of its terms'
+    magnitudes |C| |x - x_ref| (what its rounding is relative to); for phi = (CB)^T s of (15) the same through
+    |CB|^T. A scale is never below 1e-300."""
+    m = design.m
+    control = max(np.abs(np.concatenate([law.u_eq, law.u_sw, law.u_fuzzy])).max(), 1e-300)
+    s_scale = np.abs(design.C) @ np.abs(x - x_ref)
+    phi_scale = np.abs(design.C @ design.B).T @ s_scale
+    return np.maximum(np.concatenate([np.full(4 * m, control), s_scale, phi_scale]), 1e-300)
+
+
+def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 2001) -> CheckResult:
+    """The FMU's outputs against the oracle's law for identical inputs, every fuzzy mode: the largest difference of
+    any output relative to its own scale (output_scales)."""
+    oracle, rng = _oracle(), np.random.default_rng(seed)
+    n, m = design.n, design.m
+    worst = 0.0
+    for mode in range(4):
+        model = oracle_design(design, mode)
+        fmu = Fmu(controller, f"law_{mode}")
+        try:
+            fmu.initialize({"fuzzy_mode": mode})
+            s_prev, names = None, [f"{name}[{j + 1}]" for name in OUTPUTS for j in range(m)]
+            for k in range(samples):
+                x, x_ref, dx_ref = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+                if rng.random() < 0.3:  # near the surface, where sgn/sat and the fuzzy terms switch
+                    x = x_ref + 1e-4 * rng.normal(size=n)
+                fmu.set_values({**{f"x[{i + 1}]": x[i] for i in range(n)},
+                                **{f"x_ref[{i + 1}]": x_ref[i] for i in range(n)},
+                                **{f"dx_ref[{i + 1}]": dx_ref[i] for i in range(n)}})
+                got = fmu.get_values(names)
+                law = oracle.control(model, x, x_ref, dx_ref, s_prev)
+                expected = np.concatenate([getattr(law, name) for name in OUTPUTS])
+                scale = output_scales(design, law, x, x_ref)
+                worst = max(worst, float((np.abs(np.asarray(got) - expected) / scale).max()))
+                fmu.call("doStep", k * 1e-3, 1e-3)
+                s_prev = law.s
+        finally:
+            fmu.close()
+    return CheckResult(f"law vs oracle (design {design.name})", worst <= TOLERANCE,
+                       f"max |output_FMU - output_oracle| / its scale = {worst:.2e} over {samples} samples x 4 "
+                       f"fuzzy modes (tolerance {TOLERANCE:g})")
+
+
+def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | None = None) -> tuple[float, float]:
+    """Run the scenario on the FMUs in dist and return the largest relative difference of (the controller's u from
+    the oracle's law at the loop's own state, the plant's next state from the oracle's exact step)."""
+    oracle = _oracle()
+    design = scenario.design
+    overrides = {**scenario.raw.controller, **(controller or {})}
+    rec = run_design_scenario(scenario, dist, controller)
+    if not rec.complete:
+        raise RuntimeError(rec.error)
+    model = oracle_design(design, int(overrides.get("fuzzy_mode", {"none": 0, "tanh": 1, "gamma_delta": 2,
+                                                                   "gamma": 3}[design.fuzzy_law])), overrides)
+    times, signals = scenario.times(), scenario.signals(scenario.times())
+    n, m, ratio = design.n, design.m, scenario.ratio
+    T = scenario.raw.scenario.plant_step * ratio
+    N = (len(times) - 1) // ratio
+    x = np.column_stack([rec.columns[f"x[{i + 1}]"][::ratio][:N + 1] for i in range(n)])
+    u = np.column_stack([rec.columns[f"u[{j + 1}]"][::ratio][:N] for j in range(m)])
+    s = np.column_stack([rec.columns[f"s[{j + 1}]"][::ratio][:N] for j in range(m)])
+    ref = np.column_stack([signals[f"x_ref[{i + 1}]"][::ratio][:N] for i in range(n)])
+    w = np.column_stack([signals[f"w[{i + 1}]"][::ratio][:N] for i in range(n)])
+    A = scenario.A
+    Phi, Gamma, _ = oracle.discretise(A, np.eye(n), T)
+    x_scale, u_scale = np.abs(x).max(axis=0) + 1e-300, np.abs(u).max() + 1e-300
+    worst_law = worst_step = 0.0
+    for k in range(N):
+        law = oracle.control(model, x[k], ref[k], np.zeros(n), s[k - 1] if k > 0 else None)
+        worst_law = max(worst_law, float(np.abs(law.u - u[k]).max() / u_scale))
+        predicted = Phi @ x[k] + Gamma @ (scenario.B @ u[k] + w[k])
+        worst_step = max(worst_step, float((np.abs(predicted - x[k + 1]) / x_scale).max()))
+    return worst_law, worst_step
+
+
+def check_closed_loop(dist: Path, design: Design) -> CheckResult:
+    """Every design scenario of this design, with plain SMC and with the design's law, sample by sample."""
+    names = [p.stem for p in sorted(SCENARIOS.glob("*.toml"))]
+    scenarios = [sc for sc in (load_design_scenario(nm) for nm in names) if sc.design.name == design.name]
+    if not scenarios:
+        return CheckResult(f"closed loop vs oracle (design {design.name})", True,
+                           f"no design scenario names design '{design.name}' in designs/scenarios/: nothing to run")
+    worst, parts = 0.0, []
+    for scenario in scenarios:
+        for overrides in ({"fuzzy_mode": 0}, {}):
+            law, step = sample_by_sample(scenario, dist, overrides)
+            worst = max(worst, law, step)
+            parts.append(f"{scenario.name}{' smc' if overrides else ''} {max(law, step):.1e}")
+    return CheckResult(f"closed loop vs oracle (design {design.name})", worst <= TOLERANCE,
+                       f"max relative difference, law and plant step, sample by sample = {worst:.2e} "
+                       f"(tolerance {TOLERANCE:g}): " + ", ".join(parts))
+
+
+def run_design_acceptance(controller: Path, plant: Path, design_file: Path) -> list[CheckResult]:
+    """The three checks of the module docstring (the loop checks run only if the contract holds)."""
+    import shutil
+    import tempfile
+
+    design = load_design(design_file)
+    results = [check_contract(Path(controller), Path(plant), design)]
+    if not results[0].passed:
+        return results + [CheckResult(name, False, "not run: the interface contract check failed")
+                          for name in (f"law vs oracle (design {design.name})",
+                                       f"closed loop vs oracle (design {design.name})")]
+    results.append(check_law(Path(controller), design))
+    stage = Path(tempfile.mkdtemp(prefix="fsmc-accept-design-"))
+    try:  # the master's file names: dist/NAME.fmu and dist/NAME_plant.fmu
+        shutil.copyfile(controller, stage / f"{design.name}.fmu")
+        shutil.copyfile(plant, stage / f"{design.name}_plant.fmu")
+        results.append(check_closed_loop(stage, design))
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return results

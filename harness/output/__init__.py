@@ -1,0 +1,1 @@
+"""Writing results (atomically, never over a good one) and reporting progress."""

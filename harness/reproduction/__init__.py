@@ -1,0 +1,1 @@
+"""The paper reproduced: claims, acceptance against the oracle, figures, the report, validate."""
