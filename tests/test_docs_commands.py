@@ -1,5 +1,6 @@
-"""The README's runnable examples: the fmpy simulate_fmu example of fsmc.fmu alone runs and prints what the
-README says, and the console command exists and works from another directory."""
+"""The commands and examples of the README and the docs run as written: the fmpy simulate_fmu example of fsmc.fmu
+alone (docs/using-the-fmu.md) prints what the page says, the console command works from another directory, and
+the docs' sample-period table is what the harness gives."""
 from __future__ import annotations
 
 import re
@@ -10,16 +11,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
+USING_THE_FMU = (ROOT / "docs" / "using-the-fmu.md").read_text(encoding="utf-8")
 
 
-def python_block(heading: str) -> str:
-    """The first ```python block after the given README heading."""
-    section = README[README.index(heading):]
+def python_block(text: str, heading: str) -> str:
+    """The first ```python block after the given heading of a Markdown text."""
+    section = text[text.index(heading):]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
 def test_simulate_fmu_example_runs_and_prints_the_sliding_function() -> None:
-    code = python_block("## Using fsmc.fmu alone with fmpy")
+    code = python_block(USING_THE_FMU, "## fsmc.fmu alone with fmpy")
     assert "simulate_fmu" in code and "dist/fsmc.fmu" in code
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -28,7 +30,7 @@ def test_simulate_fmu_example_runs_and_prints_the_sliding_function() -> None:
     # s of (32) with c1 = 100, c2 = 20 for e1 = 0.144 - 0.070 m, e2 = -0.07 m/s, e3 = 0 (computed here)
     s0 = 100.0 * (0.144 - 0.070) + 20.0 * (-0.07)
     assert float(re.search(r"s = +([-0-9.]+)", lines[0]).group(1)) == round(s0, 3)
-    assert f"s = {s0:7.3f}" in lines[0] and "s = 6.000" in README
+    assert f"s = {s0:7.3f}" in lines[0] and "s = 6.000" in USING_THE_FMU
     u = [float(re.search(r"u = ([-+0-9.]+) V", line).group(1)) for line in lines]
     assert all(abs(v) < 10.0 for v in u) and len(set(u)) > 5
 
