@@ -25,6 +25,8 @@ REFERENCE = ROOT / "reference_data"
 X_TOLERANCE = 1e-6
 #: Controller outputs vs the oracle's law for identical inputs [V].
 U_TOLERANCE = 1e-9
+#: s of (32) vs the oracle's for identical inputs, relative to the magnitude of its terms |c1 e1| + |c2 e2| + |e3|.
+S_TOLERANCE = 1e-9
 #: Oracle cases with a well-posed sampled loop (boundary layer at 1 ms, or pure sgn SMC at 10 us).
 WELL_POSED = ("free_motion_smc_bl50", "free_motion_fsmc_bl50", "digging_smc_bl50", "digging_fsmc_bl50",
               "free_motion_fine_smc_bl0")
@@ -123,10 +125,19 @@ def check_closed_loop_vs_oracle(loop: ClosedLoop) -> CheckResult:
                        f"(tolerance {X_TOLERANCE:g} m): " + ", ".join(parts), notes)
 
 
+def s_scale(law, x_ref: float, v_ref: float, a_ref: float, x: float, v: float, a: float) -> float:
+    """The magnitude s = e3 + c2 e2 + c1 e1 of (32) is compared with: the sum of its terms' magnitudes
+    |c1 e1| + |c2 e2| + |e3| (what its rounding is relative to), with e = (x - x_ref, v - v_ref, a - a_ref) and the
+    law's c1, c2; never below 1e-300."""
+    return max(abs(law.c1 * (x - x_ref)) + abs(law.c2 * (v - v_ref)) + abs(a - a_ref), 1e-300)
+
+
 def check_controller_vs_oracle(oracle_module, samples: int = 400, fmu_path: Path | None = None) -> CheckResult:
-    """max |u_FMU - u_oracle| (and of u_eq, u_sw, u_fuzzy, s) for identical inputs: the oracle traces' rows and
-    random draws, for SMC and FSMC, with and without a boundary layer. fmu_path: the controller FMU (default
-    dist/fsmc.fmu)."""
+    """The FMU's outputs against the oracle's law (32)-(36) for identical inputs: the oracle traces' rows and
+    random draws, for SMC and FSMC, with and without a boundary layer. Each output in its own unit: the largest
+    |output_FMU - output_oracle| over u, u_eq, u_sw, u_fuzzy [V] (tolerance U_TOLERANCE), and over s the largest
+    |s_FMU - s_oracle| / (|c1 e1| + |c2 e2| + |e3|) (s_scale; tolerance S_TOLERANCE). Passes if both hold.
+    fmu_path: the controller FMU (default dist/fsmc.fmu)."""
     plant = oracle_module.PlantParams.from_paper()
     rng = np.random.default_rng(2001)
     rows = []
@@ -140,7 +151,7 @@ def check_controller_vs_oracle(oracle_module, samples: int = 400, fmu_path: Path
     inputs = np.vstack(rows)
     names = ("x_ref", "v_ref", "a_ref", "x", "v", "a")
     outputs = ("u", "u_eq", "u_sw", "u_fuzzy", "s")
-    worst = 0.0
+    worst_u = worst_s = 0.0
     fmu = Fmu(fmu_path or DIST / "fsmc.fmu", "acceptance")
     try:
         for mode in (0, 1):
@@ -152,12 +163,15 @@ def check_controller_vs_oracle(oracle_module, samples: int = 400, fmu_path: Path
                     fmu.slave.setReal([fmu.vr(n) for n in names], list(row))
                     got = fmu.slave.getReal([fmu.vr(n) for n in outputs])
                     expected = oracle_module.control_law(law, *row)
-                    worst = max(worst, max(abs(g - e) for g, e in zip(got[:4], expected[:4])))
+                    worst_u = max(worst_u, max(abs(g - e) for g, e in zip(got[:4], expected[:4])))
+                    worst_s = max(worst_s, abs(got[4] - expected[4]) / s_scale(law, *row))
     finally:
         fmu.close()
-    return CheckResult("controller vs oracle (identical inputs)", worst <= U_TOLERANCE,
-                       f"max |u_FMU - u_oracle| over u, u_eq, u_sw, u_fuzzy = {worst:.2e} V for "
-                       f"{len(inputs)} input vectors x 4 settings (tolerance {U_TOLERANCE:g} V)")
+    passed = worst_u <= U_TOLERANCE and worst_s <= S_TOLERANCE
+    return CheckResult("controller vs oracle (identical inputs)", passed,
+                       f"max |u_FMU - u_oracle| over u, u_eq, u_sw, u_fuzzy = {worst_u:.2e} V (tolerance "
+                       f"{U_TOLERANCE:g} V); max |s_FMU - s_oracle| / (|c1 e1| + |c2 e2| + |e3|) = {worst_s:.2e} "
+                       f"(tolerance {S_TOLERANCE:g}); for {len(inputs)} input vectors x 4 settings")
 
 
 def check_ideal_sliding(frame: pd.DataFrame) -> CheckResult:

@@ -1,52 +1,70 @@
 """`fsmc-harness accept` on our FMUs (all checks pass) and on FMUs made wrong on purpose in the test: a controller
-rebuilt with one gain changed by 1e-6 and a plant with 1 % more Coulomb friction (each must fail, with a verdict
-naming the check and the numbers), a controller that lacks the interface, and unreadable input (exit 2)."""
+rebuilt with one gain changed by 1e-6, one with c1 of (32) changed by 1e-6 relative, one whose reported s is off by
+1e-6 relative, and a plant with 1 % more Coulomb friction (each must fail, with a verdict naming the check and the
+numbers), a controller that lacks the interface, and unreadable input (exit 2)."""
 from __future__ import annotations
 
 import re
-import shutil
-import subprocess
-import sys
+import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
-from harness import accept
+import build_fmu
+from harness import accept, acceptance
 from harness.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 DIST = ROOT / "dist"
 
 
-def rebuilt(tmp: Path, model: str, variable: str, old: str, new: str) -> Path:
-    """Build both FMUs from a copy of fmu_src/ in which `variable`'s start value of `model` is `new` instead of
-    `old`; return the patched model's FMU."""
-    shutil.copytree(ROOT / "fmu_src", tmp / "fmu_src", ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(ROOT / "build_fmu.py", tmp / "build_fmu.py")
-    for tree in ("harness", "native"):  # the build's design loader and SSP wiring, and the batch runner it builds
-        shutil.copytree(ROOT / tree, tmp / tree, ignore=shutil.ignore_patterns("__pycache__"))
-    toml = tmp / "fmu_src" / model / "model.toml"
-    text = toml.read_text()
-    pattern = re.compile(rf'(name = "{variable}"\n(?:[^\[]*?\n)*?start = ){re.escape(old)}\n')
-    patched, count = pattern.subn(rf"\g<1>{new}\n", text)
-    assert count == 1, f"{variable} start = {old} not found in {toml}"
-    toml.write_text(patched)
-    subprocess.run([sys.executable, str(tmp / "build_fmu.py"), "--dist", str(tmp / "dist"), "--build-dir",
-                    str(tmp / "build")], check=True, capture_output=True, text=True)
-    return tmp / "dist" / f"{model}.fmu"
+def start_value(model: str, variable: str) -> float:
+    """The start value of `variable` in fmu_src/<model>/model.toml."""
+    declared = tomllib.loads((ROOT / "fmu_src" / model / "model.toml").read_text())["variable"]
+    (entry,) = [v for v in declared if v["name"] == variable]
+    return float(entry["start"])
+
+
+def rebuilt(tmp: Path, model: str, starts: dict[str, float] | None = None,
+            patch: tuple[str, str] | None = None) -> Path:
+    """Build fmu_src/<model>/ alone, linux64 and both FMI versions, into tmp/dist with build_fmu's API
+    (build_fmu.build_model): with the start values `starts` instead of model.toml's, and, if patch = (old, new),
+    from a copy of its model.c in which the one occurrence of `old` is `new`. Returns the FMI 2.0 FMU."""
+    model_toml, sources = build_fmu.model_inputs(model)
+    if patch is not None:
+        old, new = patch
+        (source,) = [s for s in sources if s.name == "model.c"]
+        text = source.read_text()
+        assert text.count(old) == 1, f"{old!r} is not once in {source}"
+        copy = tmp / "src" / "model.c"
+        copy.parent.mkdir(parents=True)
+        copy.write_text(text.replace(old, new))
+        sources = [copy if s == source else s for s in sources]
+    products = build_fmu.build_model(model_toml, sources, tmp / "dist", tmp / "build", [build_fmu.linux64()],
+                                     overrides={"starts": dict(starts or {})})
+    return products[0]
 
 
 @pytest.fixture(scope="module")
 def wrong_gain(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """fsmc.fmu with the disturbance bound v of (31), the gain of the switching term (35), 0.11 -> 0.110001."""
-    return rebuilt(tmp_path_factory.mktemp("gain"), "fsmc", "v_bound", "0.11", "0.110001")
+    assert start_value("fsmc", "v_bound") == 0.11
+    return rebuilt(tmp_path_factory.mktemp("gain"), "fsmc", {"v_bound": 0.110001})
+
+
+@pytest.fixture(scope="module")
+def wrong_c1(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """fsmc.fmu with c1 of the switching function (32) changed by 1e-6 relative: its default start value (100)
+    times 1 + 1e-6."""
+    return rebuilt(tmp_path_factory.mktemp("c1"), "fsmc", {"c1": start_value("fsmc", "c1") * (1 + 1e-6)})
 
 
 @pytest.fixture(scope="module")
 def more_friction(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """hydraulic_axis.fmu with 1 % more Coulomb friction: F_c 120 -> 121.2 N."""
-    return rebuilt(tmp_path_factory.mktemp("friction"), "hydraulic_axis", "F_c", "120.0", "121.2")
+    assert start_value("hydraulic_axis", "F_c") == 120.0
+    return rebuilt(tmp_path_factory.mktemp("friction"), "hydraulic_axis", {"F_c": 121.2})
 
 
 def verdicts(output: str) -> dict[str, str]:
@@ -83,6 +101,35 @@ def test_controller_with_one_gain_off_by_1e6_fails(wrong_gain: Path, tmp_path: P
     failures = {c.get("name"): c.find("failure") for c in ET.parse(junit).getroot().iter("testcase")}
     assert failures["controller vs oracle (identical inputs)"] is not None
     assert "max |u_FMU - u_oracle|" in failures["controller vs oracle (identical inputs)"].get("message")
+
+
+def test_controller_with_c1_off_by_1e6_relative_fails(wrong_c1: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """c1 * (1 + 1e-6) changes s = e3 + c2 e2 + c1 e1 by 1e-6 c1 e1: relative to |c1 e1| + |c2 e2| + |e3| at most
+    1e-6, and close to it where the c1 e1 term dominates, which the message must show."""
+    junit = tmp_path / "accept.xml"
+    assert main(["accept", "--controller", str(wrong_c1), "--junit", str(junit)]) == 1
+    rows = verdicts(capsys.readouterr().out)
+    verdict = rows["controller vs oracle (identical inputs)"]
+    assert verdict.startswith("FAIL")
+    worst_s = float(re.search(r"\(\|c1 e1\| \+ \|c2 e2\| \+ \|e3\|\) = ([0-9.e+-]+) ", verdict).group(1))
+    assert 0.9e-6 < worst_s < 1.001e-6, verdict
+    assert f"tolerance {acceptance.S_TOLERANCE:g})" in verdict
+    assert rows["interface contract (controller: fsmc)"].startswith("PASS")
+    failure = {c.get("name"): c.find("failure") for c in ET.parse(junit).getroot().iter("testcase")}[
+        "controller vs oracle (identical inputs)"]
+    assert failure is not None and "max |s_FMU - s_oracle|" in failure.get("message")
+
+
+def test_controller_reporting_a_wrong_s_fails(tmp_path: Path) -> None:
+    """A controller whose law is right but whose output s is 1e-6 relative off (the model.c line `R(s) = s;`
+    mutated) fails the law check on s alone: u and its terms still agree to 1e-9 V."""
+    fmu = rebuilt(tmp_path, "fsmc", patch=("R(s) = s;", "R(s) = s * (1.0 + 1e-6);"))
+    result = acceptance.check_controller_vs_oracle(acceptance.load_oracle_module(), samples=50, fmu_path=fmu)
+    assert not result.passed
+    worst_u = float(re.search(r"u_fuzzy = ([0-9.e+-]+) V", result.summary).group(1))
+    worst_s = float(re.search(r"\|e3\|\) = ([0-9.e+-]+) ", result.summary).group(1))
+    assert worst_u <= acceptance.U_TOLERANCE and 0.9e-6 < worst_s < 1.001e-6, result.summary
 
 
 def test_plant_with_one_percent_more_friction_fails(more_friction: Path, capsys: pytest.CaptureFixture[str]) -> None:
