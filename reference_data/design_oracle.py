@@ -3,7 +3,8 @@
 
 Written from the paper (Ha, Nguyen, Rye, Durrant-Whyte, "Fuzzy Sliding-Mode Controllers with Applications", IEEE
 Trans. Ind. Electron. 48(1), 2001, Section II) in plain numpy/scipy. It shares no code with fmu_src/, harness/ or
-build_fmu.py, so that it can serve as the oracle of the design-file FMUs. It reads design files (designs/*.toml) itself.
+build_fmu.py, so that it can serve as the oracle of the design-file FMUs. It reads design files (designs/*.toml) and
+design scenario files (designs/scenarios/*.toml) itself.
 
 Contents
     synthesis   sliding_surface(A, B, poles): C from requested sliding poles. m = 1: Ackermann's formula places the
@@ -20,6 +21,10 @@ Contents
                 sub-steps per sample; returns the state at every sub-step and the held u, s, phi of every sample.
     bounds      matching_bounds(A_hat, B_hat, vertices): delta, epsilon of (3) from perturbed (A, B) and the part of
                 each perturbation that is not in the range of B (unmatched).
+    scenarios   load_design_scenario(path): a design scenario file (designs/scenarios/*.toml) read by this module
+                itself: the run's grid, x0, the plant the controller meets, the step reference and disturbance
+                sampled on the grid, and the design with the scenario's controller start values (law()). Where C
+                is not unique (m > 1 with poles, Remark 2) law() takes the FMU's C and checks it (check_surface).
 """
 from __future__ import annotations
 
@@ -607,6 +612,255 @@ def pole_errors(d: Design, poles: np.ndarray) -> tuple[np.ndarray, float]:
         i = int(np.argmin([abs(w - e) for e in left]))
         worst = max(worst, abs(w - left.pop(i)))
     return eig, worst
+
+
+# ============================================================================================== design scenarios
+#: Schema of a design scenario file: table -> (required keys, optional keys); [scenario] and [initial] are required,
+#: the others optional; [controller] holds start values by FMI name (checked by Design-level rules in law()).
+SCENARIO_SCHEMA: dict[str, tuple[set[str], set[str]]] = {
+    "scenario": ({"name", "title", "source", "design", "duration", "plant_step", "controller_period"}, set()),
+    "initial": ({"x0"}, set()),
+    "reference": ({"kind"}, {"value", "time"}),
+    "disturbance": ({"kind"}, {"value", "time"}),
+    "plant": (set(), {"A", "B", "A_scale", "B_scale"}),
+}
+#: The kinds of signal a scenario may give: the reference x_ref (dx_ref is always 0) and the disturbance w.
+REFERENCE_KINDS = ("zero", "step")
+DISTURBANCE_KINDS = ("none", "step")
+#: The design controller FMU's integer start values: fuzzy_mode 0..3 and switching_mode 0..1 select these laws
+#: (the FMU's documented encoding: 0 none, 1 (27), 2 (21) with (24), 3 (21) with (25); 0 (14), 1 (16)).
+FUZZY_MODES: dict[int, str] = dict(enumerate(FUZZY_LAWS))
+SWITCHING_MODES: dict[int, str] = dict(enumerate(SWITCHING_LAWS))
+#: Controller start values a scenario may set element by element as "name[k]" (k from 1): the vector and its length.
+CONTROLLER_VECTORS: dict[str, str] = {"delta": "n", "upsilon": "m", "phi_bl": "m", "u_Fm": "m", "sigma_phi": "m",
+                                      "gamma_m": "m", "sigma_s": "m", "sigma_ds": "m", "u_max": "m"}
+#: check_surface: the largest distance of a sliding eigenvalue from its requested pole, relative to max(1, |poles|).
+POLE_TOLERANCE = 1e-6
+#: check_surface: the largest |(CB - I)_jk| accepted.
+CB_TOLERANCE = 1e-10
+
+
+def _whole(ratio: float, where: str) -> int:
+    """`ratio` as an integer if it is one to 1e-9 relative, else DesignError naming `where`."""
+    k = int(round(ratio))
+    if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
+        raise DesignError(f"{where}: {ratio!r} is not a whole number >= 1")
+    return k
+
+
+@dataclass(frozen=True)
+class StepSignal:
+    """A scenario signal: zero before `time`, `value` (n numbers) from `time` on; value None is zero throughout."""
+
+    value: np.ndarray | None
+    time: float
+
+    def first_index(self, h: float) -> int:
+        """The first grid index k with t_k = k h >= time (to 1e-9 of a step): the sample at which the step is on."""
+        return max(0, math.ceil(self.time / h - 1e-9))
+
+    def sampled(self, steps: int, h: float, n: int) -> np.ndarray:
+        """The signal at t_k = k h, k = 0..steps, as rows ((steps + 1) x n)."""
+        out = np.zeros((steps + 1, n))
+        if self.value is not None:
+            out[self.first_index(h):] = self.value
+        return out
+
+
+@dataclass
+class DesignScenario:
+    """A design scenario as this module reads it (designs/scenarios/NAME.toml and the design file it names).
+
+    design is load_design of the design file (C synthesised here where poles are given); controller the start
+    values of [controller] by FMI name; A, B the plant the controller meets ([plant]: given, the nominal scaled entry
+    by entry, or the nominal); steps = duration / plant_step communication steps, ratio = controller_period /
+    plant_step; x_ref, dx_ref, w the exogenous signals on the grid t_k = k plant_step, k = 0..steps.
+    """
+
+    path: Path
+    name: str
+    design_file: Path
+    design: Design
+    duration: float
+    plant_step: float
+    controller_period: float
+    steps: int
+    ratio: int
+    x0: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    reference: StepSignal
+    disturbance: StepSignal
+    controller: dict[str, float | int]
+
+    @property
+    def times(self) -> np.ndarray:
+        """The communication points t_k = k plant_step, k = 0..steps."""
+        return np.arange(self.steps + 1) * self.plant_step
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        """x_ref at every communication point ((steps + 1) x n)."""
+        return self.reference.sampled(self.steps, self.plant_step, self.design.n)
+
+    @property
+    def dx_ref(self) -> np.ndarray:
+        """dx_ref at every communication point: zero (a step reference carries no derivative)."""
+        return np.zeros((self.steps + 1, self.design.n))
+
+    @property
+    def w(self) -> np.ndarray:
+        """The disturbance w of (1) at every communication point ((steps + 1) x n)."""
+        return self.disturbance.sampled(self.steps, self.plant_step, self.design.n)
+
+    @property
+    def unique_surface(self) -> bool:
+        """True if C is fixed by the design file alone: given there, or m = 1 (c_n = 1, Remark 3). False for m > 1
+        with poles, where C is one of many (Remark 2) and law() needs the FMU's C."""
+        return self.design.m == 1 or self.design.poles is None
+
+    def law(self, fuzzy_mode: int | None = None, C: np.ndarray | None = None) -> Design:
+        """The Design the scenario's controller runs: the design file's, with the [controller] start values applied
+        (element start values "name[k]" of CONTROLLER_VECTORS, epsilon, fuzzy_mode, switching_mode), then the fuzzy
+        law of `fuzzy_mode` if given. C: this module's own where unique_surface; otherwise the given C (the FMU's),
+        accepted only after check_surface. DesignError for a C given where it is unique or missing where needed,
+        and for a start value this module does not model."""
+        d = self.design
+        if self.unique_surface and C is not None:
+            raise DesignError(f"{self.path.name}: design '{d.name}' fixes C itself (m = {d.m}"
+                              f"{', C given' if d.poles is None else ', c_n = 1'}); do not pass one")
+        if not self.unique_surface and C is None:
+            raise DesignError(f"{self.path.name}: design '{d.name}' (m = {d.m}) has many surfaces for its poles "
+                              "(Remark 2): pass the controller's C")
+        vectors = {name: np.array(getattr(d, name), float) for name in CONTROLLER_VECTORS}
+        scalars: dict[str, object] = {"epsilon": d.epsilon, "fuzzy": d.fuzzy, "switching": d.switching}
+        for name, k, value in controller_starts(self.controller, d.n, d.m, f"{self.path.name}: [controller]"):
+            if k is not None:
+                vectors[name][k] = value
+            else:
+                scalars[name] = value
+        if fuzzy_mode is not None:
+            if fuzzy_mode not in FUZZY_MODES:
+                raise DesignError(f"fuzzy_mode must be one of {sorted(FUZZY_MODES)}, got {fuzzy_mode!r}")
+            scalars["fuzzy"] = FUZZY_MODES[fuzzy_mode]
+        model = Design(A=d.A, B=d.B, C=d.C if C is None else np.asarray(C, float), epsilon=float(scalars["epsilon"]),
+                       switching=str(scalars["switching"]), fuzzy=str(scalars["fuzzy"]), name=d.name, poles=d.poles,
+                       **vectors)
+        if C is not None:
+            check_surface(model, d.poles)
+        return model
+
+
+def controller_starts(controller: dict, n: int, m: int, where: str) -> list[tuple[str, int | None, object]]:
+    """A scenario's [controller] start values as (field of Design, element index from 0 or None, value): "name[k]"
+    of CONTROLLER_VECTORS (k from 1 to n or m) an element, epsilon a float, fuzzy_mode 0..3 and switching_mode 0..1
+    their laws (fields fuzzy, switching). DesignError naming `where` and the key for any other key or value."""
+    sizes, out = {"n": n, "m": m}, []
+    for key, value in controller.items():
+        name, _, index = key.partition("[")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise DesignError(f"{where} {key!r}: must be a finite number, got {value!r}")
+        if name in CONTROLLER_VECTORS and index.endswith("]") and index[:-1].isdigit():
+            k, size = int(index[:-1]), sizes[CONTROLLER_VECTORS[name]]
+            if not 1 <= k <= size:
+                raise DesignError(f"{where} {key!r}: index out of 1..{size}")
+            out.append((name, k - 1, float(value)))
+        elif key == "epsilon":
+            out.append(("epsilon", None, float(value)))
+        elif key == "fuzzy_mode" and value in FUZZY_MODES and float(value) == int(value):
+            out.append(("fuzzy", None, FUZZY_MODES[int(value)]))
+        elif key == "switching_mode" and value in SWITCHING_MODES and float(value) == int(value):
+            out.append(("switching", None, SWITCHING_MODES[int(value)]))
+        else:
+            raise DesignError(f"{where} {key!r}: not a start value the oracle models (element starts "
+                              f"{', '.join(v + '[k]' for v in CONTROLLER_VECTORS)}, epsilon, fuzzy_mode 0..3, "
+                              "switching_mode 0..1)")
+    return out
+
+
+def check_surface(d: Design, poles: np.ndarray) -> None:
+    """DesignError unless d's C is a surface of the requested sliding poles with CB = I (the m > 1 normalisation):
+    |CB - I| <= CB_TOLERANCE entry by entry, and numpy's eigenvalues of A - B K_E, K_E = (CB)^-1 C A (9), are the
+    poles plus m zeros to POLE_TOLERANCE * max(1, |poles|) (pole_errors: nearest-first matching)."""
+    off = float(np.abs(d.CB - np.eye(d.m)).max())
+    if off > CB_TOLERANCE:
+        raise DesignError(f"design '{d.name}': CB is not I (max |CB - I| = {off:.2e} > {CB_TOLERANCE:g})")
+    eig, worst = pole_errors(d, poles)
+    limit = POLE_TOLERANCE * max(1.0, float(np.abs(poles).max()))
+    if worst > limit:
+        text = lambda z: ", ".join(f"{v:.6g}" for v in np.sort_complex(z))  # noqa: E731
+        raise DesignError(f"design '{d.name}': eig(A - B K_E) = [{text(eig)}] are not the poles [{text(poles)}] "
+                          f"plus {d.m} zeros (off by {worst:.2e} > {limit:.2e})")
+
+
+def _step_signal(doc: dict, table: str, kinds: tuple[str, ...], n: int, where: str) -> StepSignal:
+    """[reference] or [disturbance]: absent or the first kind is zero; 'step' needs n values and a time >= 0."""
+    spec = doc.get(table, {"kind": kinds[0]})
+    kind = spec["kind"]
+    if kind not in kinds:
+        raise DesignError(f"{where}: [{table}] kind {kind!r} is not one of {list(kinds)}")
+    time = spec.get("time", 0.0)
+    if isinstance(time, bool) or not isinstance(time, (int, float)) or not (math.isfinite(time) and time >= 0.0):
+        raise DesignError(f"{where}: [{table}] time must be a finite number >= 0, got {time!r}")
+    time = float(time)
+    if kind == kinds[0]:
+        return StepSignal(None, time)
+    if "value" not in spec:
+        raise DesignError(f"{where}: [{table}] kind 'step' needs key 'value'")
+    return StepSignal(_vector(spec["value"], n, f"{where}: [{table}] value"), time)
+
+
+def load_design_scenario(path: str | Path, designs: Path | None = None) -> DesignScenario:
+    """Read a design scenario file and the design file it names (designs/<design>.toml; `designs` defaults to the
+    folder above the scenario's). DesignError naming the file and key for anything outside SCENARIO_SCHEMA."""
+    path = Path(path)
+    with open(path, "rb") as fh:
+        doc = tomllib.load(fh)
+    where = path.name
+    for table in doc:
+        if table not in SCENARIO_SCHEMA and table != "controller":
+            raise DesignError(f"{where}: unknown table [{table}]")
+    for table, (required, optional) in SCENARIO_SCHEMA.items():
+        if table not in doc:
+            if table in ("scenario", "initial"):
+                raise DesignError(f"{where}: missing table [{table}]")
+            continue
+        keys = set(doc[table])
+        for k in sorted(required - keys):
+            raise DesignError(f"{where}: [{table}] missing key {k!r}")
+        for k in sorted(keys - required - optional):
+            raise DesignError(f"{where}: [{table}] unknown key {k!r}")
+    run = doc["scenario"]
+    design_file = (designs if designs is not None else path.parent.parent) / f"{run['design']}.toml"
+    if not design_file.is_file():
+        raise DesignError(f"{where}: [scenario] design {run['design']!r}: no file {design_file.name}")
+    design = load_design(design_file)
+    n, m = design.n, design.m
+    for key in ("duration", "plant_step", "controller_period"):
+        value = run[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise DesignError(f"{where}: [scenario] {key} must be a finite number > 0, got {value!r}")
+    duration, h, period = (float(run[k]) for k in ("duration", "plant_step", "controller_period"))
+    steps = _whole(duration / h, f"{where}: [scenario] duration / plant_step")
+    ratio = _whole(period / h, f"{where}: [scenario] controller_period / plant_step")
+    plant = doc.get("plant", {})
+    for name in ("A", "B"):
+        if name in plant and f"{name}_scale" in plant:
+            raise DesignError(f"{where}: [plant] give {name} or {name}_scale, not both")
+    A = _matrix(plant["A"], n, n, f"{where}: [plant] A") if "A" in plant else design.A.copy()
+    B = _matrix(plant["B"], n, m, f"{where}: [plant] B") if "B" in plant else design.B.copy()
+    if "A_scale" in plant:
+        A = A * _matrix(plant["A_scale"], n, n, f"{where}: [plant] A_scale")
+    if "B_scale" in plant:
+        B = B * _matrix(plant["B_scale"], n, m, f"{where}: [plant] B_scale")
+    controller = dict(doc.get("controller", {}))
+    controller_starts(controller, n, m, f"{where}: [controller]")
+    return DesignScenario(path=path, name=str(run["name"]), design_file=design_file, design=design,
+                          duration=duration, plant_step=h, controller_period=period, steps=steps, ratio=ratio,
+                          x0=_vector(doc["initial"]["x0"], n, f"{where}: [initial] x0"), A=A, B=B,
+                          reference=_step_signal(doc, "reference", REFERENCE_KINDS, n, where),
+                          disturbance=_step_signal(doc, "disturbance", DISTURBANCE_KINDS, n, where),
+                          controller=controller)
 
 
 if __name__ == "__main__":  # print the synthesis of every shipped design

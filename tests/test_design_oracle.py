@@ -4,11 +4,13 @@ Synthesis is checked by its properties (Remarks 2, 3 and (9), (10)): the eigenva
 poles plus m zeros (compared through the characteristic polynomial, which stays well conditioned for repeated
 poles), C (A - B K_E) = 0, c_n = 1 (m = 1) or CB = I (m > 1). The law is checked against the paper's special case
 (reference_data/oracle.py, Section III) and branch by branch; the simulator against scipy. Each example design is
-re-derived from its physical parameters, synthesised, and run through its scenario of designs/README.md.
+re-derived from its physical parameters, synthesised, and run through its scenario of designs/README.md. The
+oracle's reader of design scenario files is checked on a toy file and on every kind of bad input.
 """
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -20,8 +22,8 @@ from scipy.integrate import solve_ivp
 from reference_data import oracle as paper_oracle
 from reference_data.design_oracle import (SCHEMA, Design, DesignError, Perturbation, ackermann, check_schema,
                                           control, discretise, expand_poles, expm, is_controllable, load_design,
-                                          matching_bounds, matrix_poly, pole_errors, real_poly, simulate,
-                                          sliding_surface, surface_coordinates)
+                                          load_design_scenario, matching_bounds, matrix_poly, pole_errors, real_poly,
+                                          simulate, sliding_surface, surface_coordinates)
 
 ROOT = Path(__file__).resolve().parent.parent
 DESIGNS = ROOT / "designs"
@@ -471,3 +473,70 @@ def test_excavator_scenario(fuzzy: str):
           f"max |u| {np.abs(tr.u).max():.3f} V")
     assert ratio <= 1.0
     assert np.abs(tr.u).max() < d.u_max[0]
+
+
+# ============================================================================================ design scenarios
+SCENARIO = """[scenario]
+name = "toy"
+title = "a toy scenario"
+source = "this test"
+design = "two_mass_drive"
+duration = 0.1
+plant_step = 0.01
+controller_period = 0.01
+
+[initial]
+x0 = [0.0, 0.0, 0.0, 0.0]
+
+[reference]
+kind = "step"
+value = [0.1, 0.0, 0.0, 0.0]
+time = 0.05
+"""
+
+
+def write_scenario(tmp_path: Path, text: str) -> Path:
+    """text as tmp/scenarios/toy.toml next to a copy of designs/two_mass_drive.toml in tmp/."""
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "two_mass_drive.toml").write_text((DESIGNS / "two_mass_drive.toml").read_text())
+    path = tmp_path / "scenarios" / "toy.toml"
+    path.write_text(text)
+    return path
+
+
+def test_scenario_reading(tmp_path: Path):
+    """The grid, the step on from the first sample at or after its time, the plant scaled entry by entry, and the
+    controller's start values applied to the design (fuzzy_mode to its law)."""
+    text = SCENARIO + '\n[plant]\nA_scale = ' + str([[2.0] * 4] * 4) + '\n\n[controller]\n"phi_bl[1]" = 0.5\n' \
+        'fuzzy_mode = 0\n'
+    sc = load_design_scenario(write_scenario(tmp_path, text))
+    assert (sc.steps, sc.ratio, sc.unique_surface) == (10, 1, True)
+    np.testing.assert_array_equal(sc.times, np.arange(11) * 0.01)
+    assert sc.x_ref[:, 0].tolist() == [0.0] * 5 + [0.1] * 6 and not sc.w.any() and not sc.dx_ref.any()
+    np.testing.assert_array_equal(sc.A, 2.0 * sc.design.A)
+    law = sc.law()
+    assert law.phi_bl.tolist() == [0.5] and law.fuzzy == "none" and sc.design.fuzzy != "none"
+    assert sc.law(fuzzy_mode=3).fuzzy == "gamma"
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s + "\n[extra]\nk = 1\n", "toy.toml: unknown table [extra]"),
+    (lambda s: s.replace("[initial]\nx0 = [0.0, 0.0, 0.0, 0.0]\n", ""), "toy.toml: missing table [initial]"),
+    (lambda s: s.replace('name = "toy"', 'name = "toy"\ncolour = 1'), "[scenario] unknown key 'colour'"),
+    (lambda s: s.replace("x0 = [0.0, 0.0, 0.0, 0.0]", "x0 = [0.0, 0.0]"), "[initial] x0: expected 4 finite"),
+    (lambda s: s.replace('kind = "step"', 'kind = "ramp"'), "[reference] kind 'ramp' is not one of"),
+    (lambda s: s.replace("value = [0.1, 0.0, 0.0, 0.0]\n", ""), "[reference] kind 'step' needs key 'value'"),
+    (lambda s: s.replace("time = 0.05", "time = -1.0"), "[reference] time must be a finite number >= 0"),
+    (lambda s: s.replace("duration = 0.1", "duration = 0.105"), "duration / plant_step: 10.5"),
+    (lambda s: s.replace("duration = 0.1", 'duration = "long"'), "[scenario] duration must be a finite number > 0"),
+    (lambda s: s.replace('design = "two_mass_drive"', 'design = "nope"'), "no file nope.toml"),
+    (lambda s: s + "\n[plant]\nA = [[0.0]]\nA_scale = [[1.0]]\n", "[plant] give A or A_scale, not both"),
+    (lambda s: s + "\n[plant]\nB = [[1.0, 2.0]]\n", "[plant] B: expected shape (4, 1)"),
+    (lambda s: s + '\n[controller]\n"C[1,1]" = 1.0\n', "[controller] 'C[1,1]': not a start value the oracle"),
+    (lambda s: s + '\n[controller]\n"phi_bl[2]" = 1.0\n', "[controller] 'phi_bl[2]': index out of 1..1"),
+    (lambda s: s + "\n[controller]\nfuzzy_mode = 4\n", "[controller] 'fuzzy_mode': not a start value"),
+])
+def test_scenario_errors(tmp_path: Path, edit, message: str):
+    """A bad scenario file is one DesignError naming the file's table and key."""
+    with pytest.raises(DesignError, match=re.escape(message)):
+        load_design_scenario(write_scenario(tmp_path, edit(SCENARIO)))
