@@ -41,3 +41,13 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         build_fmu.build(DIST, BUILD)
     except Exception as exc:  # BuildError, ModelDefinitionError, or a packaging step: stop with the reason
         raise pytest.UsageError(f"building the FMUs with build_fmu.build() failed: {exc}") from exc
+
+
+@pytest.fixture(scope="session")
+def claims_validation():
+    """The runs and sweeps the claims are evaluated on, as validate computes them (tests/claim_runs.py), once per
+    session: tests/test_claim_verdicts.py pins the claims' verdicts on them, tests/test_acceptance.py checks the
+    10 us SMC run of them against ideal sliding."""
+    from claim_runs import claims_validation_inputs
+
+    return claims_validation_inputs()

@@ -1,5 +1,6 @@
 """The acceptance checks (numerics against the oracle, physics against ideal sliding) as CI tests, and the
-validate pipeline's bookkeeping: claims per setting, staging, never destroying an earlier result."""
+validate pipeline's bookkeeping: staging, never destroying an earlier result. The claims' verdicts per setting are
+pinned by tests/test_claim_verdicts.py."""
 from __future__ import annotations
 
 import dataclasses
@@ -9,10 +10,7 @@ import pandas as pd
 import pytest
 
 from harness import acceptance, validate as validate_module
-from harness.claims import load_claims
-from harness.claims_eval import SETTINGS, evaluate_all
 from harness.master import ClosedLoop, RunResult
-from harness.metrics import compute_metrics
 from harness.results import write_run
 from harness.scenarios import load_scenario
 
@@ -34,10 +32,9 @@ def test_controller_matches_oracle_law(oracle_module) -> None:
     assert result.passed, result.summary
 
 
-def test_fine_smc_follows_ideal_sliding() -> None:
-    with ClosedLoop() as loop:
-        frame = loop.run(load_scenario("free_motion_fine"), "smc").frame
-    result = acceptance.check_ideal_sliding(frame)
+def test_fine_smc_follows_ideal_sliding(claims_validation: validate_module.Validation) -> None:
+    """validate's free_motion_fine literal SMC run (the session's claims runs, tests/claim_runs.py)."""
+    result = acceptance.check_ideal_sliding(claims_validation.frames[("free_motion_fine", "literal", "smc")])
     assert result.passed, result.summary
 
 
@@ -46,25 +43,6 @@ def test_ideal_sliding_check_fails_for_the_1ms_limit_cycle() -> None:
     with ClosedLoop() as loop:
         frame = loop.run(dataclasses.replace(load_scenario("free_motion"), duration=1.5), "smc").frame
     assert not acceptance.check_ideal_sliding(frame).passed
-
-
-def test_claims_get_a_verdict_and_a_cell_per_setting() -> None:
-    """Claims evaluated on real (shortened) runs of every scenario and parameter set."""
-    val = validate_module.Validation()
-    with ClosedLoop() as loop:
-        for name in ("free_motion", "digging", "free_motion_10ms", "digging_10ms", "free_motion_fine"):
-            scenario = load_scenario(name)
-            scenario = dataclasses.replace(scenario, duration=min(scenario.duration, 0.5))
-            for variant, params in validate_module.VARIANTS.items():
-                for controller in ("smc", "fsmc"):
-                    frame = loop.run(scenario, controller, controller_params=params).frame
-                    val.metrics[(name, variant, controller)] = compute_metrics(frame)
-    outcomes = evaluate_all(val)
-    assert [o.id for o in outcomes] == [c.id for c in load_claims()]
-    allowed = {"reproduced", "reproduced with other parameters only", "not reproduced", "not evaluated"}
-    for outcome in outcomes:
-        assert outcome.verdict in allowed
-        assert set(outcome.results) == {label for label, _, _ in SETTINGS}
 
 
 def test_failed_validation_leaves_out_untouched(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
