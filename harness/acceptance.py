@@ -129,7 +129,7 @@ def s_scale(law, x_ref: float, v_ref: float, a_ref: float, x: float, v: float, a
     """The magnitude s = e3 + c2 e2 + c1 e1 of (32) is compared with: the sum of its terms' magnitudes
     |c1 e1| + |c2 e2| + |e3| (what its rounding is relative to), with e = (x - x_ref, v - v_ref, a - a_ref) and the
     law's c1, c2; never below 1e-300."""
-    return max(abs(law.c1 * (x - x_ref)) + abs(law.c2 * (v - v_ref)) + abs(a - a_ref), 1e-300)
+    return float(max(abs(law.c1 * (x - x_ref)) + abs(law.c2 * (v - v_ref)) + abs(a - a_ref), 1e-300))
 
 
 def check_controller_vs_oracle(oracle_module, samples: int = 400, fmu_path: Path | None = None) -> CheckResult:
@@ -167,7 +167,7 @@ def check_controller_vs_oracle(oracle_module, samples: int = 400, fmu_path: Path
                     worst_s = max(worst_s, abs(got[4] - expected[4]) / s_scale(law, *row))
     finally:
         fmu.close()
-    passed = worst_u <= U_TOLERANCE and worst_s <= S_TOLERANCE
+    passed = bool(worst_u <= U_TOLERANCE and worst_s <= S_TOLERANCE)
     return CheckResult("controller vs oracle (identical inputs)", passed,
                        f"max |u_FMU - u_oracle| over u, u_eq, u_sw, u_fuzzy = {worst_u:.2e} V (tolerance "
                        f"{U_TOLERANCE:g} V); max |s_FMU - s_oracle| / (|c1 e1| + |c2 e2| + |e3|) = {worst_s:.2e} "
