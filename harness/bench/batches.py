@@ -7,8 +7,7 @@ Figures (each over `repeats` repetitions: median, min, max):
                             fmi2GetReal x, v, a, p_L; fmi2DoStep) and the controller alone (fmi2SetReal of its six
                             inputs, fmi2GetReal of its five outputs, fmi2DoStep), each replayed by the same runner
                             from the inputs recorded in the closed loop, summed (printed with the ratio
-                            native_loop / native_fmus, the median of alternated rounds' ratios; the issue's target
-                            is at most 1.3)
+                            native_loop / native_fmus, the median of alternated rounds' ratios)
   batch_runs_per_s          2 s free-motion runs at 1 ms, boundary-layer FSMC (phi_bl = 50, sigma_phi = 50 b_hat),
                             metrics only, run_batch on every core (one thread each)
   fmpy_ssp_runs_per_s       the same runs through fmpy.ssp.simulate_ssp of dist/excavator_axis.ssp (the FSMC
@@ -17,6 +16,9 @@ Figures (each over `repeats` repetitions: median, min, max):
                             LocalCluster with 1 worker over that with 2 workers (processes, one thread each), both
                             with harness.simulation.batches.BATCH_DASK_CONFIG; the same ratio with Dask's default settings
                             is kept beside it (`default_config`)
+
+Ratios (native_ratios), judged by `bench` against harness.bench.timing.TARGETS: native_loop / native_fmus <= 1.3,
+batch_runs_per_s / fmpy_ssp_runs_per_s >= 30, dask_speedup_2_workers >= 1.7.
 """
 from __future__ import annotations
 
@@ -189,24 +191,46 @@ def native_benchmarks(repeats: int) -> dict[str, dict | None]:
             "fmpy_ssp_runs_per_s": fmpy_ssp(repeats), "dask_speedup_2_workers": dask_speedup(repeats)}
 
 
-def print_table(results: dict[str, dict | None]) -> None:
-    """The figures and the issue's three ratios."""
+def native_ratios(results: dict[str, dict | None]) -> dict[str, float | None]:
+    """The module's three ratios, None where a figure is missing: native_loop / native_fmus_us_per_step (the
+    median of the alternated rounds' ratios), batch_runs_per_s / fmpy_ssp_runs_per_s (of the medians) and
+    dask_speedup_2_workers (its median)."""
+    loop, fmus = results.get("native_loop_us_per_step"), results.get("native_fmus_us_per_step")
+    runs, ssp = results.get("batch_runs_per_s"), results.get("fmpy_ssp_runs_per_s")
+    dask = results.get("dask_speedup_2_workers")
+    return {"native_loop / native_fmus_us_per_step":
+            loop.get("ratio", loop["median"] / fmus["median"]) if loop and fmus else None,
+            "batch_runs_per_s / fmpy_ssp_runs_per_s": runs["median"] / ssp["median"] if runs and ssp else None,
+            "dask_speedup_2_workers": dask["median"] if dask else None}
+
+
+def print_table(results: dict[str, dict | None], targets: dict[str, str] | None = None) -> None:
+    """The figures and the three ratios of native_ratios, each followed by targets[its name] (the target and its
+    verdict, given by harness/bench/timing.py) where given."""
+    targets = targets or {}
     for key in KEYS:
         stat = results.get(key)
         if stat is None:
             print(f"{key:34s} {'n/a':>10s}")
             continue
         print(f"{key:34s} {stat['median']:10.4g} {stat['min']:10.4g} {stat['max']:10.4g}")
-    loop, fmus = results.get("native_loop_us_per_step"), results.get("native_fmus_us_per_step")
-    if loop and fmus:
-        ratio = loop.get("ratio", loop["median"] / fmus["median"])
-        print(f"  native loop / FMUs' own cost: {ratio:.3f} (median of alternated rounds; target <= 1.3)")
-    runs, ssp = results.get("batch_runs_per_s"), results.get("fmpy_ssp_runs_per_s")
-    if runs and ssp:
-        print(f"  batch / fmpy ssp: {runs['median'] / ssp['median']:.1f}x (target >= 30)")
+    ratios = native_ratios(results)
+
+    def notes(name: str, before: str = "", after: str = "") -> str:
+        """' (before; target ...; after)' with the parts that are there, or ''."""
+        parts = [part for part in (before, f"target {targets[name]}" if targets.get(name) else "", after) if part]
+        return f" ({'; '.join(parts)})" if parts else ""
+
+    loop = ratios["native_loop / native_fmus_us_per_step"]
+    if loop is not None:
+        print(f"  native loop / FMUs' own cost: {loop:.3f}"
+              + notes("native_loop / native_fmus_us_per_step", before="median of alternated rounds"))
+    batch = ratios["batch_runs_per_s / fmpy_ssp_runs_per_s"]
+    if batch is not None:
+        print(f"  batch / fmpy ssp: {batch:.1f}x" + notes("batch_runs_per_s / fmpy_ssp_runs_per_s"))
     dask = results.get("dask_speedup_2_workers")
     if dask:
         default = dask["default_config"]
-        print(f"  dask 2 workers / 1 worker: {dask['median']:.3f} (target >= 1.7; with Dask's default settings "
-              f"{default['median']:.3f}, {default['min']:.3f} - {default['max']:.3f})")
-
+        print(f"  dask 2 workers / 1 worker: {dask['median']:.3f}"
+              + notes("dask_speedup_2_workers", after=f"with Dask's default settings {default['median']:.3f}, "
+                                                      f"{default['min']:.3f} - {default['max']:.3f}"))
