@@ -70,7 +70,7 @@ x0 = [0.1, 0.0, 0.0]
 
 @pytest.mark.parametrize("text, message", [
     (BASE + "[reference]\nkind = \"step\"\nvalue = [0.1]\n", "[reference] value: must be 3 finite numbers"),
-    (BASE.replace("design = \"excavator\"", "design = \"nope\""), "no file nope.toml in designs/"),
+    (BASE.replace("design = \"excavator\"", "design = \"nope\""), "[scenario] design: unknown design 'nope'"),
     (BASE.replace("duration", "durration"), "unknown key 'durration' (did you mean 'duration'?)"),
     (BASE + "[disturbnce]\nkind = \"none\"\n", "unknown key 'disturbnce' (did you mean 'disturbance'?)"),
     (BASE.replace("x0 = [0.1, 0.0, 0.0]", "x0 = [0.1, 0.0]"), "[initial] x0: must be 3 finite numbers"),

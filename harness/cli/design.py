@@ -7,22 +7,30 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import paths
+from harness.cli.common import dist_option
 from harness.errors import InputError
 from harness.design.summary import summary
 from harness.design.synthesis import load_design
 
 
+def design_file(value: str | Path) -> Path:
+    """A design file by path (relative to the working directory) or by the name of a shipped one
+    (designs/<name>.toml); one InputError line if there is no such readable file."""
+    return paths.input_file(value, paths.DESIGNS_DIR, "design")
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register `design FILE [--at E1,E2,...]`."""
     p = sub.add_parser("design", help="check a design file and print C, K_E, CB, eigenvalues, gains and bounds")
-    p.add_argument("file", type=Path, help="a design file, e.g. designs/excavator.toml")
+    p.add_argument("file", help="a design file's path, or the name of a shipped design (e.g. excavator)")
     p.add_argument("--at", default=None, metavar="E1,E2,...",
                    help="the error e = x - x_ref at which to print the switching gain (default: e = (1, 0, ...))")
     p.set_defaults(func=cmd_design)
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    design = load_design(args.file)
+    design = load_design(design_file(args.file))
     at = None
     if args.at is not None:
         try:
@@ -37,8 +45,10 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:
     """Register `run-design SCENARIO [--controller smc|design] [--set NAME=VALUE ...] [--out DIR] [--fmi 2|3]`."""
-    p = sub.add_parser("run-design", help="run a design scenario (designs/scenarios/) on the design's FMUs")
-    p.add_argument("scenario", help="design scenario name (designs/scenarios/NAME.toml) or path")
+    p = sub.add_parser("run-design", parents=[dist_option()],
+                       help="run a design scenario (designs/scenarios/) on the design's FMUs")
+    p.add_argument("scenario", help="design scenario: the path of a file, or the name of a shipped one "
+                                    "(designs/scenarios/NAME.toml)")
     p.add_argument("--controller", choices=["smc", "design"], default="design",
                    help="'smc': fuzzy_mode 0; 'design': the design file's fuzzy law (default)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -84,7 +94,8 @@ def cmd_run_design(args: argparse.Namespace) -> int:
     for name in (scenario.design.name, f"{scenario.design.name}_plant"):
         path = versioned_path(dist / f"{name}.fmu")
         if not path.is_file():
-            raise InputError(f"{path} is missing: build it with `python build_fmu.py --design {scenario.design.path}`")
+            raise InputError(f"{path} is missing: build the design's FMUs with `fsmc-harness build --design "
+                             f"{scenario.design.path} --out DIR` and name DIR with --dist")
     rec = run_design_scenario(scenario, dist, _overrides(args.set, args.controller))
     frame = pd.DataFrame({k: v[:rec.rows] for k, v in rec.columns.items()})
     suffix = "" if rec.complete else ".incomplete"

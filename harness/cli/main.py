@@ -6,7 +6,9 @@ Exit codes: 0 success; 1 an acceptance check failed or an FMU failed mid-run; 2 
 parameter set, variable name, value, option, unreadable FMU), reported as one line naming what was wrong.
 
 The FMUs are found in the folder given by `--dist DIR`, else by the environment variable FSMC_DIST, else in
-`dist/` of the checkout (harness/paths.py); a missing dist/*.fmu of the checkout is built first, with a note.
+`dist/` of the checkout or the prebuilt FMUs of the installed package (harness/paths.py); a missing dist/*.fmu of
+the checkout is built first, with a note. Every scenario, design or wiring file is named by path (relative to the
+working directory; inside a file, relative to that file) or by the name of a shipped one.
 The command modules import the simulation modules only inside the commands, after `--dist` has been applied.
 """
 from __future__ import annotations

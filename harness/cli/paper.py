@@ -89,9 +89,11 @@ def cmd_accept(args: argparse.Namespace) -> int:
         raise InputError("accept --fmi 3 needs --design FILE: the FMI 3.0 twins are checked for design FMUs only "
                          "(the fsmc interface's checks run on the FMI 2.0 FMUs)")
     if args.design is not None:
+        from harness.cli.design import design_file
         from harness.design import load_design
         from harness.simulation.fmu import twin_path
 
+        args.design = design_file(args.design)
         name = load_design(args.design).name
         plant = args.plant if args.plant is not None else paths.dist_dir() / f"{name}_plant.fmu"
         # --fmi 3: --controller and the plant name FMI 2.0 files; their FMI 3.0 twins are checked, loaded as named
@@ -150,8 +152,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", type=Path, default=None, metavar="FMU",
                    help="the plant FMU of the closed-loop checks (default: hydraulic_axis.fmu of --dist)")
     p.add_argument("--junit", type=Path, default=None, metavar="FILE", help="also write the verdicts as JUnit XML")
-    p.add_argument("--design", type=Path, default=None, metavar="FILE",
-                   help="check a design FMU against this design file (default plant: NAME_plant.fmu of --dist)")
+    p.add_argument("--design", default=None, metavar="FILE",
+                   help="check a design FMU against this design file (a path, or the name of a shipped design; "
+                        "default plant: NAME_plant.fmu of --dist)")
     p.add_argument("--fmi", type=int, choices=[2, 3], default=2,
                    help="with --design: 3 checks the FMI 3.0 twins (fmi3/ next to --controller and the plant)")
     p.set_defaults(func=cmd_accept)

@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from harness.cli.common import ensure_fmus
+from harness.cli.common import dist_option, ensure_fmus
 from harness.errors import InputError
 from harness.study import space
 
@@ -33,7 +33,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], int] = int) -> None:
     """Register the `study` sub-command (positive_int: the CLI's argparse type for counts >= 1)."""
-    p = sub.add_parser("study", help="design-space study of SMC and FSMC (Pareto fronts), the sampling rule's check, "
+    p = sub.add_parser("study", parents=[dist_option()], help="design-space study of SMC and FSMC (Pareto fronts), the sampling rule's check, "
                                      "the +-30 %% sweep diagnosis")
     p.add_argument("--part", choices=["explore", "rule-check", "diagnosis"], default="explore")
     p.add_argument("--runs", type=positive_int, default=DEFAULT_RUNS, help="the least total runs of the study "

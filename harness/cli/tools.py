@@ -10,16 +10,37 @@ from harness.cli.common import Parser, dist_option, ensure_fmus, positive_int
 from harness.errors import InputError
 
 
-def cmd_list(args: argparse.Namespace) -> int:
-    from harness.inputs.parameter_sets import load_parameter_sets
-    from harness.inputs.scenarios import available, load_scenario
+def _title(path: Path) -> str:
+    """The one-line description of a shipped TOML file: [scenario] title, [design] description or [system]
+    description (read without the full check, so that `list` stays fast)."""
+    import tomllib
 
-    print("scenarios:")
-    for name in available():
-        print(f"  {name:18s} {load_scenario(name).title}")
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    for table, key in (("scenario", "title"), ("design", "description"), ("system", "description")):
+        value = data.get(table, {}).get(key) if isinstance(data.get(table), dict) else None
+        if isinstance(value, str):
+            text = " ".join(value.split())
+            return text if len(text) <= 90 else text[:87] + "..."
+    return ""
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """Print the shipped scenarios, design scenarios, designs, systems and parameter sets (any command that takes
+    one of these also takes the path of a file of its own)."""
+    from harness.inputs.parameter_sets import load_parameter_sets
+
+    groups = (("scenarios (run, sweep)", paths.SCENARIOS_DIR),
+              ("design scenarios (run-design)", paths.DESIGN_SCENARIOS_DIR),
+              ("designs (design, build --design, accept --design)", paths.DESIGNS_DIR),
+              ("systems (a scenario's [scenario] system)", paths.SYSTEMS_DIR))
+    for heading, folder in groups:
+        print(f"{heading}:")
+        for name in paths.shipped_names(folder):
+            print(f"  {name:26s} {_title(folder / f'{name}.toml')}".rstrip())
     print("parameter sets (--params):")
     for name, pset in load_parameter_sets().items():
-        print(f"  {name:18s} {pset.description}")
+        print(f"  {name:26s} {pset.description}")
+    print(f"data: {paths.ROOT}{' (installed package)' if paths.INSTALLED else ''}; FMUs: {paths.dist_dir()}")
     return 0
 
 
@@ -27,6 +48,9 @@ def cmd_schema(args: argparse.Namespace) -> int:
     from harness.inputs.format_docs import DOCUMENTS, write_documents
 
     if args.write:
+        if paths.INSTALLED:
+            raise InputError("schema --write rewrites docs/*-format.md of a checkout; this is an installed package "
+                             "(print the formats with `fsmc-harness schema` instead)")
         for path in write_documents():
             print(f"wrote {path}")
         return 0
@@ -47,6 +71,9 @@ def cmd_quotes(args: argparse.Namespace) -> int:
 def cmd_digitized_import(args: argparse.Namespace) -> int:
     from harness.reproduction.digitized_import import import_export
 
+    if args.out is None and paths.INSTALLED:
+        raise InputError("digitized import: give --out FILE (the default, reference_data/digitized/ of a checkout, "
+                         "is inside the installed package)")
     written, count = import_export(args.file, figure=args.figure, panel=args.panel, signal=args.signal,
                                    unit=args.unit, dataset=args.dataset, out=args.out, tool=args.tool,
                                    time_unit=args.time_unit, force=args.force)
@@ -66,7 +93,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register list, schema, quotes, digitized import and bench."""
     common = dist_option()
-    p = sub.add_parser("list", help="list the scenarios and the parameter sets")
+    p = sub.add_parser("list", help="list the shipped scenarios, design scenarios, designs, systems and parameter "
+                                    "sets")
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser("schema", help="print the file formats generated from their schemas (docs/*-format.md)")

@@ -29,8 +29,8 @@ from harness.simulation.system import System
 from harness.design.synthesis import Design, load_design
 
 ROOT = paths.ROOT
-DESIGNS = ROOT / "designs"
-SCENARIOS = DESIGNS / "scenarios"
+DESIGNS = paths.DESIGNS_DIR
+SCENARIOS = paths.DESIGN_SCENARIOS_DIR
 
 
 class RunTable(Strict):
@@ -39,7 +39,9 @@ class RunTable(Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9_]+$", description="scenario name (the file's stem)")
     title: str = Field(min_length=1, description="one line for figures and the report")
     source: str = Field(min_length=1, description="where the scenario comes from; our choices said so")
-    design: str = Field(description="the design file designs/<design>.toml")
+    design: str = Field(min_length=1, description="the design: the name of a design file shipped in designs/ "
+                        "(designs/<design>.toml), or the path of a design file, relative to this scenario file "
+                        "or absolute")
     duration: float = Field(gt=0, allow_inf_nan=False, description="s")
     plant_step: float = Field(gt=0, allow_inf_nan=False, description="s, the plant's communication step")
     controller_period: float = Field(gt=0, allow_inf_nan=False,
@@ -167,17 +169,12 @@ def _matrix(path: Path, where: str, rows: list[list[float]], shape: tuple[int, i
 
 
 def load_design_scenario(name_or_path: str | Path) -> DesignScenario:
-    """A design scenario by name (designs/scenarios/<name>.toml) or path; InputError (one line) on any problem."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = SCENARIOS / f"{name_or_path}.toml"
-        if not path.is_file():
-            known = ", ".join(sorted(p.stem for p in SCENARIOS.glob("*.toml")))
-            raise InputError(f"unknown design scenario '{name_or_path}'; available: {known}")
+    """A design scenario by name (designs/scenarios/<name>.toml) or path; its design by name (designs/<name>.toml)
+    or by path relative to the scenario file; InputError (one line) on any problem."""
+    path = paths.input_file(name_or_path, SCENARIOS, "design scenario")
     raw = load_toml(path, DesignScenarioFile)
-    design_file = DESIGNS / f"{raw.scenario.design}.toml"
-    if not design_file.is_file():
-        raise InputError(f"{path}: [scenario] design = '{raw.scenario.design}': no file {design_file.name} in designs/")
+    design_file = paths.input_file(raw.scenario.design, DESIGNS, "design", base=path.parent,
+                                   where=f"{path}: [scenario] design")
     design = load_design(design_file)
     n, m = design.n, design.m
     x0 = _vector(path, "[initial] x0", raw.initial.x0, n)

@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from harness.errors import InputError
-from harness.paths import SCENARIOS_DIR
+from harness.paths import SCENARIOS_DIR, SYSTEMS_DIR, input_file, is_path
 from harness.inputs.schema import Strict, describe_schema, load_toml
 
 SCENARIO_DIR = SCENARIOS_DIR
@@ -55,10 +55,11 @@ class ScenarioTable(Strict):
     plant_step: Positive = Field(description="communication step of the plant FMU [s]")
     controller_period: Positive = Field(description="controller sample period [s], an integer multiple of "
                                                     "plant_step")
-    system: str = Field("excavator_axis", pattern=r"^[A-Za-z0-9_]+$",
-                        description="the system that runs it: a wiring file harness/systems/<system>.toml "
-                                    "(excavator_axis: plant and controller; excavator_axis_sensed: plant, sensor "
-                                    "block and controller)")
+    system: str = Field("excavator_axis", min_length=1,
+                        description="the system that runs it: the name of a wiring file shipped in "
+                                    "harness/systems/ (excavator_axis: plant and controller; excavator_axis_sensed: "
+                                    "plant, sensor block and controller), or the path of a wiring file, relative to "
+                                    "this scenario file or absolute")
 
     @model_validator(mode="after")
     def _integer_ratio(self) -> "ScenarioTable":
@@ -202,6 +203,12 @@ def parse_scenario(path: Path) -> Scenario:
     path = Path(path)
     data = load_toml(path, ScenarioFile)
     head = data.scenario
+    system = head.system
+    if is_path(system):  # a wiring file by path, relative to this file: kept as its absolute path
+        system = str(input_file(system, SYSTEMS_DIR, "system", base=path.resolve().parent,
+                                where=f"{path}: [scenario] system"))
+    else:
+        input_file(system, SYSTEMS_DIR, "system", where=f"{path}: [scenario] system")
     sweep = None
     if data.sweep is not None:
         sweep = Sweep(runs=data.sweep.runs, seed=data.sweep.seed, variation=data.sweep.variation,
@@ -210,7 +217,7 @@ def parse_scenario(path: Path) -> Scenario:
         name=head.name, title=head.title, source=head.source, interpretation=head.interpretation, path=path,
         duration=head.duration, plant_step=head.plant_step, controller_period=head.controller_period,
         reference=data.reference.model_dump(exclude_none=True), load=data.load.model_dump(exclude_none=True),
-        plant=dict(data.plant), controller=dict(data.controller), sweep=sweep, system=head.system,
+        plant=dict(data.plant), controller=dict(data.controller), sweep=sweep, system=system,
         sensors=dict(data.sensors),
     )
 
@@ -228,10 +235,6 @@ def available() -> list[str]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A scenario by name (harness/scenarios/<name>.toml) or by path to a TOML file."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = SCENARIO_DIR / f"{name_or_path}.toml"
-        if not path.is_file():
-            raise InputError(f"unknown scenario '{name_or_path}'; available: {', '.join(available())}")
-    return parse_scenario(path)
+    """A scenario by name (harness/scenarios/<name>.toml) or by path to a TOML file (harness.paths.input_file:
+    a missing or unreadable file is one InputError line)."""
+    return parse_scenario(input_file(name_or_path, SCENARIO_DIR, "scenario"))

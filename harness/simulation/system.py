@@ -43,7 +43,7 @@ from typing import Mapping, Union
 from pydantic import Field
 
 from harness.errors import InputError
-from harness.paths import SYSTEMS_DIR
+from harness.paths import SYSTEMS_DIR, input_file
 from harness.inputs.schema import Strict, load_toml
 
 __all__ = ["Port", "Component", "Connection", "Input", "Column", "System", "load_system", "system_from_data",
@@ -334,12 +334,7 @@ def available_systems() -> list[str]:
 
 def named_system(name_or_path: str | Path) -> System:
     """A system by name (harness/systems/<name>.toml) or by path to a wiring file."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = SYSTEMS_DIR / f"{name_or_path}.toml"
-        if not path.is_file():
-            raise InputError(f"unknown system '{name_or_path}'; available: {', '.join(available_systems())}")
-    return load_system(path)
+    return load_system(input_file(name_or_path, SYSTEMS_DIR, "system"))
 
 
 # ------------------------------------------------------------------------------------------------ TOML writer
