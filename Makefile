@@ -28,4 +28,4 @@ test: setup
 	$(PY) -m pytest
 
 clean:
-	rm -rf build dist out
+	rm -rf build .build dist out *.egg-info

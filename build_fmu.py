@@ -16,7 +16,11 @@ skipped and builds linux64 only.
     python build_fmu.py                 # every FMU (the models and every design in designs/) into dist/ and
                                         # dist/fmi3/, then the SSP and the container
     python build_fmu.py --design designs/NAME.toml   # one design: dist/NAME.fmu, dist/NAME_plant.fmu (+ fmi3/)
-    python build_fmu.py --sanitize      # ASan + UBSan instrumented linux64 libraries into build/sanitize/ (tests)
+    python build_fmu.py --sanitize      # ASan + UBSan instrumented linux64 libraries into .build/sanitize/ (tests)
+
+Intermediate files (generated sources, the libraries, the native batch runner) go to --build-dir, by default
+harness.paths.build_dir(): .build/ of the checkout (never build/, which is setuptools' own: a `pip install .` of a
+built checkout must not pick them up). `fsmc-harness build` (installed or not) runs this same code.
 
 A design file (Section II: any linear plant with n states and m inputs) instantiates the templates
 fmu_src/design_controller/ and fmu_src/design_plant/ with its sizes, name and matrices (see harness/design/).
@@ -214,7 +218,7 @@ def build_model(model_toml: Path, sources: list[Path], dist: Path, build_dir: Pa
                 overrides: dict | None = None, gen_name: str | None = None) -> list[Path]:
     """Build one model, described by its model.toml and its C sources (those model.toml's sources names), for
     every target platform and both FMI versions; return the FMU paths (FMI 2.0 first). sizes and overrides
-    instantiate a template (a design); gen_name names its folder under build/gen/ (default: the model folder)."""
+    instantiate a template (a design); gen_name names its folder under <build_dir>/gen/ (default: the model folder)."""
     targets = platforms() if targets is None else targets
     gen = generate(model_toml, sources, build_dir / "gen" / (gen_name or model_toml.parent.name), sizes, overrides)
     products = []
@@ -234,8 +238,8 @@ def build_model(model_toml: Path, sources: list[Path], dist: Path, build_dir: Pa
 
 def build_sanitized(model_toml: Path, sources: list[Path], build_dir: Path, sizes: dict[str, int] | None = None,
                     overrides: dict | None = None, gen_name: str | None = None) -> list[Path]:
-    """ASan + UBSan instrumented linux64 libraries of one model: build/sanitize/<id>.so (FMI 2.0) and
-    build/sanitize/fmi3/<id>.so (FMI 3.0)."""
+    """ASan + UBSan instrumented linux64 libraries of one model: <build_dir>/sanitize/<id>.so (FMI 2.0) and
+    <build_dir>/sanitize/fmi3/<id>.so (FMI 3.0)."""
     gen = generate(model_toml, sources, build_dir / "gen" / (gen_name or model_toml.parent.name), sizes, overrides)
     products = []
     for version in FMI_VERSIONS:
@@ -321,19 +325,24 @@ def build(dist: Path, build_dir: Path, sanitize: bool = False, designs: list[Pat
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dist", type=Path, default=ROOT / "dist", help="output folder for the FMUs")
-    parser.add_argument("--build-dir", type=Path, default=ROOT / "build", help="folder for intermediate files")
+    parser.add_argument("--build-dir", type=Path, default=None,
+                        help="folder for intermediate files (default: .build/ of the checkout, or $FSMC_BUILD_DIR)")
     parser.add_argument("--sanitize", action="store_true", help="build ASan/UBSan libraries for the C tests instead")
-    parser.add_argument("--design", type=Path, action="append", metavar="FILE",
-                        help="build only the controller and plant FMUs of this design file (repeatable)")
+    parser.add_argument("--design", action="append", metavar="FILE",
+                        help="build only the controller and plant FMUs of this design file (a path, or the name of "
+                             "a design in designs/; repeatable)")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(ROOT))
+    from harness import paths
     from harness.errors import InputError
 
     try:
+        build_dir = args.build_dir if args.build_dir is not None else paths.build_dir()
         if args.design:
-            products = build(args.dist, args.build_dir, sanitize=args.sanitize, designs=args.design, models=())
+            args.design = [paths.input_file(d, DESIGNS, "design") for d in args.design]
+            products = build(args.dist, build_dir, sanitize=args.sanitize, designs=args.design, models=())
         else:
-            products = build(args.dist, args.build_dir, sanitize=args.sanitize)
+            products = build(args.dist, build_dir, sanitize=args.sanitize)
     except (BuildError, ModelDefinitionError, InputError) as exc:
         print(f"build_fmu.py: error: {exc}", file=sys.stderr)
         return 2

@@ -56,6 +56,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # loaded by path (build_fmu.py, tests): the wiring reader lives in harness/
     sys.path.insert(0, str(ROOT))
 
+from harness.paths import SYSTEMS_DIR  # noqa: E402
 from harness.simulation import ssd  # noqa: E402
 from harness.simulation.ssd import NS, SsdError, merged_units, q, unit_elements, validate_xml, xml_bytes  # noqa: E402
 from harness.simulation.system import load_system  # noqa: E402
@@ -63,7 +64,7 @@ from harness.simulation.system import load_system  # noqa: E402
 if TYPE_CHECKING:
     from fmpy.ssp.ssd import ParameterSet
 
-WIRING = ROOT / "harness" / "systems" / "excavator_axis.toml"
+WIRING = SYSTEMS_DIR / "excavator_axis.toml"  # the package's own wiring files (a checkout's or the installed one's)
 """The closed loop's description (components, connections, exogenous inputs, recorded signals, parameter sets)."""
 SYSTEM = load_system(WIRING)
 CONTROLLER = "controller"

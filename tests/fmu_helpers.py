@@ -33,7 +33,7 @@ from fmpy.model_description import ModelDescription
 
 ROOT = Path(__file__).resolve().parents[1]
 DIST = ROOT / "dist"
-BUILD = ROOT / "build"
+BUILD = ROOT / ".build"  # the project's build output (harness.paths.build_dir of a checkout)
 SRC = ROOT / "fmu_src"
 DESIGNS = ROOT / "designs"
 

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "tests" / "c"
 SRC = ROOT / "fmu_src"
 DIST = ROOT / "dist"
-BUILD = ROOT / "build"
+BUILD = ROOT / ".build"  # the project's build output (harness.paths.build_dir of a checkout)
 OUT = BUILD / "c_tests"
 MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
 # The second FMU of each run, for the cross-FMU checks (foreign instances, states and GUIDs).

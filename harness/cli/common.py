@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from harness import paths
-from harness.errors import HarnessError, InputError
+from harness.errors import InputError
 
 DEFAULT_OUT = Path("out")
 FMU_FILES = ("fsmc.fmu", "hydraulic_axis.fmu")
@@ -37,7 +37,8 @@ def dist_option() -> argparse.ArgumentParser:
     """The parent parser of --dist DIR (every command that loads FMUs)."""
     common = Parser(add_help=False)
     common.add_argument("--dist", type=Path, default=None, metavar="DIR",
-                        help=f"folder with fsmc.fmu and hydraulic_axis.fmu (default: ${paths.DIST_ENV} or dist/)")
+                        help=f"folder of the FMUs (default: ${paths.DIST_ENV}, else dist/ of the checkout, else the "
+                             "installed package's prebuilt FMUs)")
     return common
 
 
@@ -62,24 +63,20 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
 
 def ensure_fmus(dist: Path | None = None) -> Path:
     """The FMU folder, with fsmc.fmu and hydraulic_axis.fmu in it. In the checkout's own dist/ a missing FMU is
-    built with build_fmu.py (saying so on stderr); elsewhere a missing FMU is bad input."""
+    built with build_fmu.py (saying so on stderr); elsewhere (another folder, an installed package) a missing FMU
+    is bad input."""
     dist = Path(dist) if dist is not None else paths.dist_dir()
     missing = [name for name in FMU_FILES if not (dist / name).is_file()]
     if not missing:
         return dist
-    builder = paths.ROOT / "build_fmu.py"
-    if dist != paths.DEFAULT_DIST or not builder.is_file():
+    if dist != paths.DEFAULT_DIST or paths.INSTALLED or not paths.BUILDER.is_file():
         raise InputError(f"FMU not found: {dist / missing[0]} (name the folder holding {' and '.join(FMU_FILES)} "
-                         f"with --dist DIR or {paths.DIST_ENV})")
+                         f"with --dist DIR or {paths.DIST_ENV}; `fsmc-harness build --out DIR` builds them)")
     print(f"note: {', '.join(f'dist/{name}' for name in missing)} missing: building the FMUs with build_fmu.py",
           file=sys.stderr, flush=True)
-    sys.path.insert(0, str(paths.ROOT))
-    import build_fmu
+    from harness import fmu_build
 
-    try:
-        build_fmu.build(dist, paths.ROOT / "build")
-    except (build_fmu.BuildError, build_fmu.ModelDefinitionError) as exc:
-        raise HarnessError(f"building the FMUs failed: {exc}") from None
+    fmu_build.build(dist)
     return dist
 
 

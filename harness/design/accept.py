@@ -29,9 +29,20 @@ TOLERANCE = 1e-9
 
 
 def _oracle():
-    from reference_data import design_oracle
+    """reference_data/design_oracle.py, loaded by path from the project root (harness.paths: a checkout's, or the
+    installed package's copy), so that it needs neither the checkout on sys.path nor a top-level package."""
+    import importlib.util
+    import sys
 
-    return design_oracle
+    from harness import paths
+
+    name = "fsmc_reference_design_oracle"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, paths.REFERENCE_DIR / "design_oracle.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
 
 
 def _channel(values: dict, key: str, default: np.ndarray, m: int) -> np.ndarray:

@@ -1,6 +1,7 @@
 """The native batch runner from Python: run_batch(scenario, controller, param_sets) -> one row per run.
 
-native/batch_runner.c (built by build_fmu.py into build/lib/batch_runner.so) executes the plan of
+native/batch_runner.c (built by build_fmu.py into .build/lib/batch_runner.so of a checkout; harness.paths.runner_library
+says where it is, installed too) executes the plan of
 harness.simulation.native_plan over the FMUs' own shared libraries (dlopen and the fmi2 functions), for a batch of start-value
 sets, and computes the per-run metrics in C. It reproduces harness.simulation.master.Master bit for bit (the same
 FMI calls with the same values in the same order), so its traces equal the Python master's.
@@ -30,7 +31,7 @@ import pandas as pd
 from fmpy import read_model_description
 
 from harness.errors import HarnessError, InputError
-from harness.paths import ROOT
+from harness import paths
 from harness.simulation.excavator import (CONTROLLER, CONTROLLERS, DIST, PLANT, SAMPLED, SYSTEM, scenario_signals,
                      scenario_start_values)
 from harness.analysis.metrics import METRIC_UNITS
@@ -38,8 +39,8 @@ from harness.simulation.native_plan import Plan, build_plan
 from harness.inputs.scenarios import Scenario
 from harness.simulation.system import System, named_system
 
-LIBRARY = ROOT / "build" / "lib" / "batch_runner.so"
-SOURCE = ROOT / "native" / "batch_runner.c"
+LIBRARY = paths.runner_library()
+SOURCE = paths.NATIVE_DIR / "batch_runner.c"
 #: Metric order of the runner's output (enum M_* in batch_runner.c).
 METRICS = ("settling_time", "overshoot", "steady_state_error", "iae", "rms_error", "reaching_time", "max_abs_u",
            "u_total_variation", "u_hf_power_fraction", "s_sign_changes")
@@ -52,18 +53,20 @@ assert set(METRICS) == set(METRIC_UNITS)
 
 
 def library(path: Path = LIBRARY) -> ctypes.CDLL:
-    """The runner library (built with build_fmu.build_runner if missing or older than its source)."""
+    """The runner library (built with build_fmu.build_runner if missing or older than its source; the one an
+    installed package ships is used as it is)."""
     with _lock:
         if str(path) in _loaded:
             return _loaded[str(path)]
-        if path == LIBRARY and (not path.is_file() or path.stat().st_mtime < SOURCE.stat().st_mtime):
-            import sys
-            sys.path.insert(0, str(ROOT))
-            import build_fmu
+        shipped = paths.INSTALLED and path == paths.SHIPPED_RUNNER
+        if path == LIBRARY and not shipped and (not path.is_file() or path.stat().st_mtime < SOURCE.stat().st_mtime):
+            from harness import fmu_build
+
+            builder = fmu_build.load()
             try:
-                build_fmu.build_runner(build_fmu.find_compiler(), path)
-            except build_fmu.BuildError as exc:
-                raise HarnessError(f"building the native runner failed: {exc}") from None
+                builder.build_runner(builder.find_compiler(), path)
+            except builder.BuildError as exc:
+                raise HarnessError(f"building the native runner failed: {exc} (or run with --engine python)") from None
         lib = ctypes.CDLL(str(path))
         lib.runner_run_batch.restype = ctypes.c_int
         _loaded[str(path)] = lib
