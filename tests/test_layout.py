@@ -98,8 +98,8 @@ def test_a_circle_is_found(tmp_path: Path) -> None:
 def layout_section() -> str:
     """The README's layout section: the code block under '## Layout'."""
     text = (ROOT / "README.md").read_text()
-    match = re.search(r"^## Layout\n.*?```\n(.*?)```", text, re.S | re.M)
-    assert match, "README.md has no '## Layout' section with a code block"
+    match = re.search(r"^## Layout\n.*?```text\n(.*?)```", text, re.S | re.M)
+    assert match, "README.md has no '## Layout' section with a ```text block"
     return match.group(1)
 
 
