@@ -30,6 +30,8 @@ SETTINGS = (
 EXPERIMENT = ("experiment literal 10 ms", "experiment boundary layer 10 ms")
 #: The settings at the paper's own parameters: the simulation at 1 ms and 10 ms and the sensed experiment loop.
 LITERAL = ("literal 1 ms", "literal 10 ms", "experiment literal 10 ms")
+#: The verdicts of evaluate_all, from the best to no verdict.
+VERDICTS = ("reproduced", "reproduced with other parameters only", "not reproduced", "not evaluated")
 
 
 @dataclass

@@ -1,4 +1,8 @@
-"""report.md: the reproduction report written by `python -m harness validate`."""
+"""report.md: the reproduction report written by `python -m harness validate`.
+
+The report is built from parts that report_html.py renders too: each section's text as Markdown lines, and each
+table as a header and rows of Markdown-inline cells (code spans, bold), with the command that reproduces it.
+"""
 from __future__ import annotations
 
 import datetime as dt
@@ -12,6 +16,7 @@ from harness.analysis.metrics import HF_CUTOFF_HZ, METRIC_UNITS, REACHING_BAND, 
 from harness.output.results import UNBOUNDED_METRICS
 from harness.inputs.scenarios import PAPER_SCENARIOS, load_scenario
 from harness.analysis.sweep import SweepResult
+from harness.reproduction.claims import VERDICTS
 
 if TYPE_CHECKING:
     from harness.reproduction.evidence import Validation
@@ -67,14 +72,24 @@ def _fmt(value: float, metric: str | None = None) -> str:
     return f"{value:.3g}" if abs(value) >= 1e-3 else f"{value:.2e}"
 
 
-def _metrics_table(val: "Validation", scenario: str) -> list[str]:
-    """The metrics of one scenario, a column per parameter set and controller, and the command of each column."""
-    columns = [(v, c) for v in ("literal", "boundary_layer") for c in CONTROLLERS if (scenario, v, c) in val.metrics]
+def metrics_columns(val: "Validation", scenario: str) -> list[tuple[str, str]]:
+    """(parameter set, controller) of each run of `scenario` in the validation, in the report's column order."""
+    return [(v, c) for v in ("literal", "boundary_layer") for c in CONTROLLERS if (scenario, v, c) in val.metrics]
+
+
+def metrics_table_data(val: "Validation", scenario: str) -> tuple[list[str], list[list[object]]]:
+    """Header and rows of the metrics table of one scenario: a column per parameter set and controller."""
+    columns = metrics_columns(val, scenario)
     rows = [[name, unit, *[_fmt(val.metrics[(scenario, v, c)].get(name, float("nan")), name) for v, c in columns]]
             for name, unit in METRIC_UNITS.items()]
-    lines = table(["metric", "unit", *[f"{c.upper()} {v}" for v, c in columns]], rows)
+    return ["metric", "unit", *[f"{c.upper()} {v}" for v, c in columns]], rows
+
+
+def _metrics_table(val: "Validation", scenario: str) -> list[str]:
+    """The metrics of one scenario, a column per parameter set and controller, and the command of each column."""
+    lines = table(*metrics_table_data(val, scenario))
     lines += ["", "Reproduce a column:", ""]
-    lines += [f"- {c.upper()} {v}: `{run_command(scenario, c, v)}`" for v, c in columns]
+    lines += [f"- {c.upper()} {v}: `{run_command(scenario, c, v)}`" for v, c in metrics_columns(val, scenario)]
     return lines
 
 
@@ -106,8 +121,14 @@ def _on_stop(res: SweepResult):
     return runs[(runs["lower_stop_time"] > 0) | (runs["upper_stop_time"] > 0)]
 
 
-def _sweep_table(val: "Validation") -> list[str]:
-    """One row per sweep: counts, worst metrics, end-stop contacts, and the command that reproduces it."""
+SWEEP_HEADER = ["parameter set", "controller", "runs", "complete", "settling_time median / worst [s]",
+                "steady_state_error worst [m]", "rms_error worst [m]", "u_total_variation median [V/s]",
+                "runs on an end stop", "reproduce"]
+
+
+def sweep_rows(val: "Validation") -> list[list[object]]:
+    """One row per sweep, in the order of val.sweeps: counts, worst metrics, end-stop contacts, and the command
+    that reproduces it."""
     rows = []
     for (variant, controller), res in val.sweeps.items():
         runs = res.runs
@@ -118,16 +139,24 @@ def _sweep_table(val: "Validation") -> list[str]:
                      _fmt(float(complete["steady_state_error"].max())), _fmt(float(complete["rms_error"].max())),
                      _fmt(float(complete["u_total_variation"].median())), len(_on_stop(res)),
                      f"`{sweep_command(res.scenario, controller, variant, len(runs), res.seed)}`"])
-    return table(["parameter set", "controller", "runs", "complete", "settling_time median / worst [s]",
-                  "steady_state_error worst [m]", "rms_error worst [m]", "u_total_variation median [V/s]",
-                  "runs on an end stop", "reproduce"], rows)
+    return rows
+
+
+def sweep_stem(res: SweepResult, variant: str, controller: str) -> str:
+    """The file stem of a sweep's CSVs in runs/ (`<stem>_runs.csv`, `<stem>_envelope.csv`)."""
+    return f"sweep_{res.scenario}_{variant}_{controller}"
+
+
+def _sweep_table(val: "Validation") -> list[str]:
+    """One row per sweep: counts, worst metrics, end-stop contacts, and the command that reproduces it."""
+    return table(SWEEP_HEADER, sweep_rows(val))
 
 
 #: A sweep's plants on an end stop are listed one by one up to this many; beyond, the report summarizes them.
 MAX_LISTED_STOP_RUNS = 30
 
 
-def _sweep_stop_text(val: "Validation") -> list[str]:
+def sweep_stop_lines(val: "Validation") -> list[str]:
     """Which swept plants put the piston on an end stop, with their parameters (as % of nominal)."""
     out = []
     for (variant, controller), res in val.sweeps.items():
@@ -145,7 +174,7 @@ def _sweep_stop_text(val: "Validation") -> list[str]:
                                f"{100 * hits[p].max() / res.nominal[p] - 100:+.0f}%" for p in params)
             out.append(f"  Over these plants the parameters range over {spread} (deviation from nominal); the "
                        "run-by-run list is in "
-                       f"`runs/sweep_{res.scenario}_{variant}_{controller}_runs.csv` "
+                       f"`runs/{sweep_stem(res, variant, controller)}_runs.csv` "
                        "(columns lower_stop_time, upper_stop_time, first_stop_contact).")
             continue
         out.append("")
@@ -160,17 +189,24 @@ def _sweep_stop_text(val: "Validation") -> list[str]:
     return out
 
 
-def _end_stop_text(val: "Validation") -> list[str]:
-    """The scenario runs whose piston touched an end stop, as a table with the command of each run."""
-    rows = [[name, variant, controller.upper(), _fmt(c.lower_time), _fmt(c.upper_time), _fmt(c.first_contact),
+END_STOP_HEADER = ["scenario", "parameter set", "controller", "on lower stop (x = 0) [s]", "on upper stop (x = L) [s]",
+                   "first contact [s]", "largest distance from that stop afterwards [mm]", "steady_state_error [m]",
+                   "reproduce"]
+NO_END_STOP = "No scenario run put the piston on an end stop."
+
+
+def end_stop_rows(val: "Validation") -> list[list[object]]:
+    """The scenario runs whose piston touched an end stop, a row each with the command of the run."""
+    return [[name, variant, controller.upper(), _fmt(c.lower_time), _fmt(c.upper_time), _fmt(c.first_contact),
              _fmt(1e3 * c.distance_after), _fmt(val.metrics[(name, variant, controller)]["steady_state_error"]),
              f"`{run_command(name, controller, variant)}`"]
             for (name, variant, controller), c in val.contacts.items() if c.touched]
-    if not rows:
-        return ["No scenario run put the piston on an end stop."]
-    return table(["scenario", "parameter set", "controller", "on lower stop (x = 0) [s]", "on upper stop (x = L) [s]",
-                  "first contact [s]", "largest distance from that stop afterwards [mm]", "steady_state_error [m]",
-                  "reproduce"], rows)
+
+
+def _end_stop_text(val: "Validation") -> list[str]:
+    """The scenario runs whose piston touched an end stop, as a table with the command of each run."""
+    rows = end_stop_rows(val)
+    return table(END_STOP_HEADER, rows) if rows else [NO_END_STOP]
 
 
 #: A run whose x stays within this distance of the stop after first touching it is reported as kept there [m].
@@ -206,8 +242,9 @@ def _claims_table(val: "Validation") -> list[str]:
 STUDY_SUMMARY = "reference_data/study/full/summary.md"
 
 
-def _study_section() -> list[str]:
-    """The study's answer, from its kept summary (its headings one level down), or a note that it is missing."""
+def study_lines() -> list[str]:
+    """The study section: the study's answer, from its kept summary (its headings one level down), or a note
+    that it is missing."""
     from harness.paths import ROOT
 
     path = ROOT / STUDY_SUMMARY
@@ -223,24 +260,37 @@ def _study_section() -> list[str]:
     return head + ["##" + line if line.startswith("#") else line for line in body] + [""]
 
 
-def render_report(val: "Validation") -> str:
-    """The whole report as Markdown."""
+def by_verdict(val: "Validation") -> dict[str, list]:
+    """The claims by verdict: every verdict of VERDICTS (in that order, empty lists included), then any other."""
+    out: dict[str, list] = {v: [] for v in VERDICTS}
+    for c in val.claims:
+        out.setdefault(c.verdict, []).append(c)
+    return out
+
+
+#: The report's title.
+TITLE = "Reproduction report: fuzzy sliding-mode control of an excavator arm axis"
+
+
+def header_lines(val: "Validation") -> list[str]:
+    """The title and what the report is about, with when and how fast it was generated."""
     now = dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat()
-    failed = [c for c in val.checks if not c.passed]
-    reproduced = [c for c in val.claims if c.verdict == "reproduced"]
-    other = [c for c in val.claims if c.verdict == "reproduced with other parameters only"]
-    nowhere = [c for c in val.claims if c.verdict == "not reproduced"]
-    untested = [c for c in val.claims if c.verdict == "not evaluated"]
-    lines = [
-        "# Reproduction report: fuzzy sliding-mode control of an excavator arm axis",
+    return [
+        f"# {TITLE}",
         "",
         "Ha, Nguyen, Rye, Durrant-Whyte, \"Fuzzy Sliding-Mode Controllers with Applications\", IEEE Trans. Ind. "
         "Electron. 48(1), 2001, Section III: the controller FMU `dist/fsmc.fmu` closed around the plant FMU "
         f"`dist/hydraulic_axis.fmu` by the harness. Generated by `python -m harness validate` at {now} "
         f"in {val.timings.get('total', float('nan')):.1f} s.",
-        "",
-        "## Conclusion",
-        "",
+    ]
+
+
+def conclusion_lines(val: "Validation") -> list[str]:
+    """The conclusion's bullets: the checks, the claims by verdict, what the literal design does, what to do."""
+    failed = [c for c in val.checks if not c.passed]
+    verdicts = by_verdict(val)
+    reproduced, other, nowhere, untested = (verdicts[v] for v in VERDICTS)
+    return [
         f"- Numerics: {len(val.checks) - len(failed)} of {len(val.checks)} acceptance checks pass"
         + (" (failed: " + ", ".join(c.name for c in failed) + ")." if failed else "."),
         f"- Claims: of {len(val.claims)} claims, {len(reproduced)} reproduce with the literal design at the "
@@ -256,9 +306,12 @@ def render_report(val: "Validation") -> str:
         "limit cycle instead of sliding; at 10 us it slides as designed. For a sampled implementation use a "
         "boundary layer (phi_bl of tens of m/s2 at 1 ms; the runs below use 50 m/s2) and widen sigma_phi "
         "accordingly, or sample far faster than 1 ms.",
-        "",
-        "## Parameters",
-        "",
+    ]
+
+
+def parameters_lines() -> list[str]:
+    """The plant, the controller, the parameter sets and the metric definitions (no heading)."""
+    return [
         "Plant: Table I in SI (`fmu_src/hydraulic_axis/model.toml`, cited value by value in "
         "`reference_data/paper.toml`), friction smoothing v_s = 1e-3 m/s, end stops at 0 and L. Controller: "
         "c1 = 100, c2 = 20 (eigenvalues {-10, -10}), a_i_hat and b_hat by (30), delta_i = 0.3 a_i_hat/b_hat, "
@@ -274,79 +327,127 @@ def render_report(val: "Validation") -> str:
         "Square-wave runs report the worst segment. A metric that is infinite is shown as what it means: "
         "\"never settled\" (a segment ended outside the settling band), \"never reached\" (|s| never fell "
         "into its band).",
-        "",
-        "## Results by scenario",
-        "",
-        "Each figure shows, per controller, x against x_ref, the tracking error e = x - x_ref, u, p_L and the "
-        "switching function s(t) of (32); for the literal parameter set also a zoom on e at the end of the run "
-        "(its peak-to-peak value and median change per sample are written above it); and two phase portraits. "
-        "\"e against de/dt\" draws e1 = x - x_ref against e2 = v - v_ref with the line c1 e1 + c2 e2 = 0, which "
-        "is only the section of the sliding surface s = e3 + c2 e2 + c1 e1 = 0 at e3 = 0 (the axis is third "
-        "order: the surface is a plane in (e1, e2, e3)). \"Sliding line\" draws e3 = a - a_ref against "
-        "c1 e1 + c2 e2 (computed as s - e3 from the recorded s): this projection maps the surface s = 0 exactly "
-        "onto the line e3 = -(c1 e1 + c2 e2), and a point's vertical distance from the line is its s, so "
-        "reaching, sliding and chattering across the surface are read directly.",
-        "",
     ]
-    for name in PAPER_SCENARIOS:
-        scenario = load_scenario(name)
-        lines += [f"### {scenario.title}", "", f"Source: {scenario.source}", ""]
-        if scenario.interpretation:
-            lines += [f"Interpretation: {scenario.interpretation}", ""]
-        lines += _metrics_table(val, name) + [""]
-        for variant in ("literal", "boundary_layer"):
-            if (name, variant, "smc") in val.metrics:
-                lines.append(f"![{name} {variant}](figures/{name}_{variant}.png)")
-        lines.append("")
-    lines += ["## End stops", "",
-              f"Runs in which the piston touched an end stop of the cylinder (x within {CONTACT_TOLERANCE:g} m "
-              f"of 0 or of L = {val.stroke:g} m; the stops are inelastic, `harness/analysis/endstops.py`). Time on a stop is "
-              "the number of samples there times the sample period.", ""]
-    lines += _end_stop_text(val) + [""]
-    lines += ["## Robustness: +-30% plant parameters, digging scenario", "",
-              "Each run draws M, B_v, F_c, G, C_ip, K_v, C_d and beta independently and uniformly within +-30% "
-              "of Table I and keeps the draw only if a1, a2, a3 and b of (29), by (30), stay within +-30% of "
-              "nominal (Section III-C: \"the elements of the state equation (29) may fluctuate by 30% around "
-              "their nominal values\"); the controller keeps the nominal design. "
-              + (f"Keeping {len(next(iter(val.sweeps.values())).runs)} runs took "
-                 f"{next(iter(val.sweeps.values())).draws} draws." if val.sweeps else ""), ""]
-    lines += _sweep_table(val) + [""]
-    lines += ["Swept plants that put the piston on an end stop (each parameter as its deviation from nominal, "
-              "in %; `run` is the row of the sweep's `_runs.csv`):", ""]
-    lines += _sweep_stop_text(val) + [""]
-    for variant in ("literal", "boundary_layer"):
-        lines.append(f"![sweep {variant}](figures/sweep_digging_{variant}.png)")
-    lines += ["", "## Acceptance checks", "", "Reproduce this table: `python -m harness validate` (the checks run on "
-              "the scenario runs above and on the independent oracle in `reference_data/`).", ""]
-    lines += table(["check", "result", "numbers"],
-                   [[c.name, "pass" if c.passed else "**FAIL**", c.summary] for c in val.checks])
-    lines += ["", "Informational comparisons (not pass/fail):", ""]
+
+
+#: What each scenario figure shows (the introduction of "Results by scenario").
+FIGURES_TEXT = (
+    "Each figure shows, per controller, x against x_ref, the tracking error e = x - x_ref, u, p_L and the "
+    "switching function s(t) of (32); for the literal parameter set also a zoom on e at the end of the run "
+    "(its peak-to-peak value and median change per sample are written above it); and two phase portraits. "
+    "\"e against de/dt\" draws e1 = x - x_ref against e2 = v - v_ref with the line c1 e1 + c2 e2 = 0, which "
+    "is only the section of the sliding surface s = e3 + c2 e2 + c1 e1 = 0 at e3 = 0 (the axis is third "
+    "order: the surface is a plane in (e1, e2, e3)). \"Sliding line\" draws e3 = a - a_ref against "
+    "c1 e1 + c2 e2 (computed as s - e3 from the recorded s): this projection maps the surface s = 0 exactly "
+    "onto the line e3 = -(c1 e1 + c2 e2), and a point's vertical distance from the line is its s, so "
+    "reaching, sliding and chattering across the surface are read directly.")
+
+
+def scenario_figures(val: "Validation", name: str) -> list[str]:
+    """The parameter sets of `name` that have a figure, figures/<name>_<set>.png."""
+    return [v for v in ("literal", "boundary_layer") if (name, v, "smc") in val.metrics]
+
+
+def scenario_intro(name: str) -> list[str]:
+    """A scenario's heading, source and interpretation."""
+    scenario = load_scenario(name)
+    lines = [f"### {scenario.title}", "", f"Source: {scenario.source}", ""]
+    if scenario.interpretation:
+        lines += [f"Interpretation: {scenario.interpretation}", ""]
+    return lines
+
+
+def end_stops_intro(val: "Validation") -> str:
+    """What the end-stop table lists."""
+    return (f"Runs in which the piston touched an end stop of the cylinder (x within {CONTACT_TOLERANCE:g} m "
+            f"of 0 or of L = {val.stroke:g} m; the stops are inelastic, `harness/analysis/endstops.py`). Time on a "
+            "stop is the number of samples there times the sample period.")
+
+
+#: The heading of the robustness section.
+ROBUSTNESS_TITLE = "Robustness: +-30% plant parameters, digging scenario"
+
+
+def robustness_intro(val: "Validation") -> str:
+    """How the sweeps draw their plants, and how many draws they took."""
+    return ("Each run draws M, B_v, F_c, G, C_ip, K_v, C_d and beta independently and uniformly within +-30% "
+            "of Table I and keeps the draw only if a1, a2, a3 and b of (29), by (30), stay within +-30% of "
+            "nominal (Section III-C: \"the elements of the state equation (29) may fluctuate by 30% around "
+            "their nominal values\"); the controller keeps the nominal design. "
+            + (f"Keeping {len(next(iter(val.sweeps.values())).runs)} runs took "
+               f"{next(iter(val.sweeps.values())).draws} draws." if val.sweeps else ""))
+
+
+SWEEP_STOPS_INTRO = ("Swept plants that put the piston on an end stop (each parameter as its deviation from nominal, "
+                     "in %; `run` is the row of the sweep's `_runs.csv`):")
+#: The sweep figures, figures/sweep_digging_<set>.png.
+SWEEP_FIGURES = ("literal", "boundary_layer")
+CHECKS_INTRO = ("Reproduce this table: `python -m harness validate` (the checks run on the scenario runs above and "
+                "on the independent oracle in `reference_data/`).")
+CHECKS_HEADER = ["check", "result", "numbers"]
+
+
+def checks_rows(val: "Validation") -> list[list[object]]:
+    """A row per acceptance check: its name, pass or FAIL, its numbers."""
+    return [[c.name, "pass" if c.passed else "**FAIL**", c.summary] for c in val.checks]
+
+
+def checks_notes(val: "Validation") -> list[str]:
+    """The informational comparisons and the digitized traces, as Markdown."""
+    lines = ["Informational comparisons (not pass/fail):", ""]
     for check in val.checks:
         for note in check.notes:
             lines.append(f"- {check.name}: {note}")
     lines += ["", "Digitized figure traces (`reference_data/digitized/`, same band comparison):", ""]
     lines += [f"- {note}" for note in val.digitized]
-    lines += ["", "## Claims of the paper", "",
-              "Each claim quoted from the paper, turned into a predicate on the metrics "
-              "(`reference_data/claims.toml`), and evaluated per setting. A claim that does not hold is reported "
-              "as not reproduced with its numbers; that is a result, not a test failure. A failing cell names "
-              "the clauses of the predicate's top-level `and` that fail (\"fails at\"), then those that hold; "
-              "each with the values of its comparisons (left vs right). Reproduce this table: "
-              "`python -m harness validate` (the claims are evaluated on the runs and sweeps above, each "
-              "reproduced by the command under its table).", ""]
+    return lines
+
+
+CLAIMS_INTRO = ("Each claim quoted from the paper, turned into a predicate on the metrics "
+                "(`reference_data/claims.toml`), and evaluated per setting. A claim that does not hold is reported "
+                "as not reproduced with its numbers; that is a result, not a test failure. A failing cell names "
+                "the clauses of the predicate's top-level `and` that fail (\"fails at\"), then those that hold; "
+                "each with the values of its comparisons (left vs right). Reproduce this table: "
+                "`python -m harness validate` (the claims are evaluated on the runs and sweeps above, each "
+                "reproduced by the command under its table).")
+REPRODUCING_TEXT = ("`make validate` (or `python -m harness validate`) regenerates this page, "
+                    "the CSV of every run in `runs/` and the figures in `figures/`. Each metrics and sweep table above "
+                    "gives the `run` or `sweep` command that reproduces it alone, with the parameter set by name "
+                    f"(`--params NAME`, from `{PARAMETER_SETS_FILE}`). Every CSV has a sidecar "
+                    "`<name>.csv-metadata.json` (CSV on the Web) with the unit of each column; in the JSON files a "
+                    "metric that never settled or never reached is null and listed under `never_reached`.")
+
+
+def render_report(val: "Validation") -> str:
+    """The whole report as Markdown."""
+    lines = [*header_lines(val), "", "## Conclusion", "", *conclusion_lines(val), "",
+             "## Parameters", "", *parameters_lines(), "", "## Results by scenario", "", FIGURES_TEXT, ""]
+    for name in PAPER_SCENARIOS:
+        lines += scenario_intro(name)
+        lines += _metrics_table(val, name) + [""]
+        for variant in scenario_figures(val, name):
+            lines.append(f"![{name} {variant}](figures/{name}_{variant}.png)")
+        lines.append("")
+    lines += ["## End stops", "", end_stops_intro(val), ""]
+    lines += _end_stop_text(val) + [""]
+    lines += [f"## {ROBUSTNESS_TITLE}", "", robustness_intro(val), ""]
+    lines += _sweep_table(val) + [""]
+    lines += [SWEEP_STOPS_INTRO, ""]
+    lines += sweep_stop_lines(val) + [""]
+    for variant in SWEEP_FIGURES:
+        lines.append(f"![sweep {variant}](figures/sweep_digging_{variant}.png)")
+    lines += ["", "## Acceptance checks", "", CHECKS_INTRO, ""]
+    lines += table(CHECKS_HEADER, checks_rows(val))
+    lines += ["", *checks_notes(val)]
+    lines += ["", "## Claims of the paper", "", CLAIMS_INTRO, ""]
     lines += [f"- `{c.id}`: **{c.verdict}**" for c in val.claims] + [""]
     lines += _claims_table(val)
     if val.sensing:
         lines += ["", val.sensing.rstrip()]
-    lines += ["", *_study_section()]
+    lines += ["", *study_lines()]
     if val.designs:
         lines += ["", val.designs.rstrip()]
     if val.incomplete:
         lines += ["", "## Incomplete runs", ""] + [f"- {item}" for item in val.incomplete]
-    lines += ["", "## Reproducing", "", "`make validate` (or `python -m harness validate`) regenerates this page, "
-              "the CSV of every run in `runs/` and the figures in `figures/`. Each metrics and sweep table above "
-              "gives the `run` or `sweep` command that reproduces it alone, with the parameter set by name "
-              f"(`--params NAME`, from `{PARAMETER_SETS_FILE}`). Every CSV has a sidecar "
-              "`<name>.csv-metadata.json` (CSV on the Web) with the unit of each column; in the JSON files a "
-              "metric that never settled or never reached is null and listed under `never_reached`.", ""]
+    lines += ["", "## Reproducing", "", REPRODUCING_TEXT, ""]
     return "\n".join(lines)
