@@ -50,6 +50,7 @@ def test_failed_validation_leaves_out_untouched(tmp_path: Path, monkeypatch: pyt
     out = tmp_path / "out"
     out.mkdir()
     (out / "report.md").write_text("earlier good report")
+    (out / "report.html").write_text("<p>earlier good page</p>")
 
     def broken(stage: Path, *args: object) -> None:
         (stage / "runs").mkdir()
@@ -60,6 +61,7 @@ def test_failed_validation_leaves_out_untouched(tmp_path: Path, monkeypatch: pyt
     with pytest.raises(RuntimeError):
         validate_module.validate(out)
     assert (out / "report.md").read_text() == "earlier good report"
+    assert (out / "report.html").read_text() == "<p>earlier good page</p>"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging folder left behind
 
 

@@ -117,7 +117,8 @@ def cmd_crosscheck(args: argparse.Namespace) -> int:
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register validate, run, sweep, accept and crosscheck."""
     common, choice = dist_option(), choice_options()
-    p = sub.add_parser("validate", parents=[common], help="run every paper scenario, check, write out/ with report.md")
+    p = sub.add_parser("validate", parents=[common],
+                       help="run every paper scenario, check, write out/ with report.md and report.html")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     p.add_argument("--runs", type=positive_int, default=None, help="robustness-sweep runs per controller "
                                                                      "(default: the scenario file's)")

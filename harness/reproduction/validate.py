@@ -1,5 +1,5 @@
 """`python -m harness validate`: every paper scenario for SMC and FSMC, the acceptance checks, the claims, the
-figures and report.md, written into out/.
+figures, report.md and report.html (the same report as one self-contained page), written into out/.
 
 Everything is produced in a staging folder next to out/ and moved into out/ file by file only at the end, so a
 failed or interrupted validation never leaves out/ half-written nor destroys an earlier good result.
@@ -127,6 +127,7 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None, engine
     every acceptance check passed, else 1."""
     from harness.reproduction.claims import evaluate_all
     from harness.reproduction.report import render_report
+    from harness.reproduction.report_html import render_html
 
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -167,6 +168,7 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None, engine
             val.timings.update(phases.timings)
             val.timings["total"] = time.perf_counter() - start
             atomic_write(stage / "report.md", lambda f: f.write(render_report(val)))
+            atomic_write(stage / "report.html", lambda f: f.write(render_html(val, stage)))
             write_json(stage / "summary.json", {
                 "checks": [c.as_dict() for c in val.checks],
                 "claims": [c.as_dict() for c in val.claims],
@@ -183,7 +185,8 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None, engine
     for check in val.checks:
         print(f"{'PASS' if check.passed else 'FAIL'}  {check.name}: {check.summary}")
     verdicts = {v: sum(1 for c in val.claims if c.verdict == v) for v in dict.fromkeys(c.verdict for c in val.claims)}
-    print("claims: " + ", ".join(f"{n} {v}" for v, n in verdicts.items()) + f" (see {out / 'report.md'})")
+    print("claims: " + ", ".join(f"{n} {v}" for v, n in verdicts.items())
+          + f" (see {out / 'report.md'} or {out / 'report.html'})")
     print(f"validate: {len(val.metrics)} runs, {len(val.sweeps)} sweeps in {val.timings['total']:.1f} s -> {out}")
     if val.incomplete:
         print("incomplete runs:\n  " + "\n  ".join(val.incomplete))
