@@ -1,6 +1,6 @@
 """The rendered report of a real (small) validation: every Markdown table well-formed, the command that
-reproduces every table, end stops stated from the runs; strict JSON and a unit sidecar for every CSV; one
-progress line per phase off a terminal."""
+reproduces every table, end stops stated from the runs; strict JSON and a unit sidecar for every CSV; the page
+report.html in headless Chromium; one progress line per phase off a terminal."""
 from __future__ import annotations
 
 import csv
@@ -142,6 +142,26 @@ def test_every_figure_of_the_report_exists(validated) -> None:
     assert len(figures) == 13 + 2 + 1 + 4
     for figure in figures:
         assert (out / figure).stat().st_size > 10_000, figure
+
+
+def test_the_page_of_the_validation_embeds_every_figure_and_loads_in_chromium(validated) -> None:
+    """report.html of this validation (tests/test_report_html.py has the checks): self-contained, every figure of
+    report.md embedded as the PNG of its file, the summary's counts those of summary.json; in Chromium no
+    console error and every figure decoded; a screenshot next to it, out/report.png, for a person to look at."""
+    from types import SimpleNamespace
+
+    from test_report_html import check_in_chromium, check_page, check_screenshot, screenshot
+
+    out, _ = validated
+    summary = json.loads((out / "summary.json").read_text())
+    record = SimpleNamespace(claims=[SimpleNamespace(**c) for c in summary["claims"]],
+                             checks=[SimpleNamespace(**c) for c in summary["checks"]])
+    page = check_page(out / "report.html", record)
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (out / "report.md").read_text())
+    assert sorted(image["data-file"] for image in page.images) == sorted(figures)
+    work = out.parent / "chromium"
+    check_in_chromium(out / "report.html", work)
+    check_screenshot(screenshot(out / "report.html", out / "report.png", work))
 
 
 def test_one_progress_line_per_phase_off_a_terminal(validated) -> None:

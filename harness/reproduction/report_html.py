@@ -17,11 +17,11 @@ import base64
 import html
 import re
 import struct
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from harness.inputs.scenarios import PAPER_SCENARIOS, load_scenario
+from harness.output.results import atomic_write
 from harness.reproduction import report as md
 from harness.reproduction.claims import VERDICTS
 
@@ -75,6 +75,7 @@ def png_size(data: bytes) -> tuple[int, int] | None:
 
 
 def data_uri(data: bytes) -> str:
+    """A PNG as a data URI."""
     return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
 
 
@@ -218,14 +219,12 @@ def _cells(row: str) -> list[str]:
     return [c.strip() for c in re.split(r"(?<!\\)\|", s)]
 
 
-def _section(page: Page, id_: str, title: str, body: str) -> str:
-    page.ids.add(id_)
+def _section(id_: str, title: str, body: str) -> str:
     return f'<section id="{id_}"><h2>{esc(title)}</h2>\n{body}\n</section>'
 
 
 def _md_section(page: Page, id_: str, text: str | list[str], captions: dict[str, str] | None = None) -> str:
     """A section kept as Markdown whose first line is its `## heading`."""
-    page.ids.add(id_)
     return f'<section id="{id_}">\n{page.markdown(text, captions)}\n</section>'
 
 
@@ -254,7 +253,8 @@ def _summary(page: Page, val: "Validation") -> str:
         f'<li><span class="chip {VERDICT_CLASS.get(v, "none")}">{esc(v)}</span> '
         + ", ".join(f'<a href="#claim-{esc(c.id)}">{esc(c.id)}</a>' for c in claims) + "</li>"
         for v, claims in verdicts.items() if claims)
-    incomplete = (f'<p class="warning">{len(val.incomplete)} runs did not complete: see '
+    incomplete = (f'<p class="warning">{len(val.incomplete)} run{"s" if len(val.incomplete) > 1 else ""} did not '
+                  'complete: see '
                   '<a href="#incomplete-runs">Incomplete runs</a>.</p>' if val.incomplete else "")
     sweeps = ", ".join(page.link(f"runs/{md.sweep_stem(res, v, c)}_runs.csv", f"{v} {c.upper()}")
                        for (v, c), res in val.sweeps.items())
@@ -314,8 +314,11 @@ def _scenarios(page: Page, val: "Validation") -> str:
     for name in PAPER_SCENARIOS:
         scenario = load_scenario(name)
         parts.append(page.markdown(md.scenario_intro(name)))
-        parts.append(page.table(*md.metrics_table_data(val, name), cls="metrics"))
         columns = md.metrics_columns(val, name)
+        if not columns:
+            parts.append("<p>No complete run of this scenario in this validation.</p>")
+            continue
+        parts.append(page.table(*md.metrics_table_data(val, name), cls="metrics"))
         drawn = md.scenario_figures(val, name)
         for variant in drawn:
             runs = [(v, c) for v, c in columns if v == variant]
@@ -344,6 +347,8 @@ def _robustness(page: Page, val: "Validation") -> str:
              page.markdown([md.SWEEP_STOPS_INTRO, "", *md.sweep_stop_lines(val)])]
     for variant in md.SWEEP_FIGURES:
         sweeps = [(c, res) for (v, c), res in val.sweeps.items() if v == variant]
+        if not sweeps:  # validate draws no envelope for a parameter set without a sweep
+            continue
         caption = (f"Sweep envelopes, {esc(variant)}. Reproduce: " + "; ".join(
             f"{esc(c.upper())} <code>{esc(md.sweep_command(res.scenario, c, variant, len(res.runs), res.seed))}"
             "</code>" for c, res in sweeps) + ". Data: " + ", ".join(
@@ -480,11 +485,16 @@ SELF_CHECK = """
 """
 
 
+#: The ids of the page's sections (the summary links to them).
+SECTION_IDS = ("summary", "conclusion", "claims", "acceptance-checks", "parameters", "results", "end-stops",
+               "robustness", "sensing", "study", "designs", "incomplete-runs", "reproducing")
+
+
 def render_html(val: "Validation", folder: Path) -> str:
     """The whole report as one self-contained HTML page; `folder` is the output folder that holds figures/ and
     runs/ (read for the figures, checked for the links), where the page is written."""
     page = Page(folder)
-    page.ids.update({"summary", "contents"})
+    page.ids.update(SECTION_IDS)  # first, so that no heading's anchor takes one
     header = page.markdown(md.header_lines(val))
     sections: list[tuple[str, str, str]] = [
         ("conclusion", "Conclusion", page.markdown(md.conclusion_lines(val))),
@@ -495,7 +505,7 @@ def render_html(val: "Validation", folder: Path) -> str:
         ("end-stops", "End stops", _end_stops(page, val)),
         ("robustness", md.ROBUSTNESS_TITLE, _robustness(page, val)),
     ]
-    html_sections = [_section(page, id_, title, body) for id_, title, body in sections]
+    html_sections = [_section(id_, title, body) for id_, title, body in sections]
     contents = [(id_, "Robustness" if id_ == "robustness" else title) for id_, title, _ in sections]
     if val.sensing:
         captions = {"figures/sensing_sensitivity.png":
@@ -510,10 +520,10 @@ def render_html(val: "Validation", folder: Path) -> str:
         html_sections.append(_md_section(page, "designs", val.designs))
         contents.append(("designs", "Design examples"))
     if val.incomplete:
-        html_sections.append(_section(page, "incomplete-runs", "Incomplete runs", "<ul>" + "".join(
+        html_sections.append(_section("incomplete-runs", "Incomplete runs", "<ul>" + "".join(
             f"<li>{esc(item)}</li>" for item in val.incomplete) + "</ul>"))
         contents.append(("incomplete-runs", "Incomplete runs"))
-    html_sections.append(_section(page, "reproducing", "Reproducing", page.markdown([md.REPRODUCING_TEXT])))
+    html_sections.append(_section("reproducing", "Reproducing", page.markdown([md.REPRODUCING_TEXT])))
     contents.append(("reproducing", "Reproducing"))
     return "\n".join([
         "<!DOCTYPE html>",
@@ -534,3 +544,10 @@ def render_html(val: "Validation", folder: Path) -> str:
         "</html>",
         "",
     ])
+
+
+def write_html(val: "Validation", folder: Path) -> Path:
+    """Write folder/report.html atomically (a temporary file renamed into place) and return its path."""
+    path = folder / "report.html"
+    atomic_write(path, lambda f: f.write(render_html(val, folder)))
+    return path

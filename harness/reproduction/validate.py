@@ -127,7 +127,7 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None, engine
     every acceptance check passed, else 1."""
     from harness.reproduction.claims import evaluate_all
     from harness.reproduction.report import render_report
-    from harness.reproduction.report_html import render_html
+    from harness.reproduction.report_html import write_html
 
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -168,7 +168,7 @@ def validate(out: Path, runs: int | None = None, jobs: int | None = None, engine
             val.timings.update(phases.timings)
             val.timings["total"] = time.perf_counter() - start
             atomic_write(stage / "report.md", lambda f: f.write(render_report(val)))
-            atomic_write(stage / "report.html", lambda f: f.write(render_html(val, stage)))
+            write_html(val, stage)
             write_json(stage / "summary.json", {
                 "checks": [c.as_dict() for c in val.checks],
                 "claims": [c.as_dict() for c in val.claims],

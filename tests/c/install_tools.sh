@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Installs what the C robustness tests (tests/test_c_robustness.py) need on Debian 12, and nothing when it is all
-# there already (a few probe compilations, well under a second):
+# Installs what the C robustness tests (tests/test_c_robustness.py) and the report page test need on Debian 12,
+# and nothing when it is all there already (a few probe compilations, well under a second):
 #   gcc + libasan/libubsan  the robustness program and the ASan+UBSan libraries (build_fmu.py --sanitize)
 #   clang                   the libFuzzer targets
 #   libclang-rt-<N>-dev     libFuzzer and clang's ASan/UBSan runtimes (Debian 12 ships them apart from clang)
@@ -8,6 +8,7 @@
 #   cmake                   fmpy's rebuild of an FMU from its sources (tests/test_source_rebuild.py)
 #   gcc-mingw-w64-x86-64    the win64 DLLs (build_fmu.py) and the Windows test programs (tests/test_win64.py)
 #   wine64, wine            running those programs on Linux (wine64: the 64-bit loader; wine: the `wine` command)
+#   chromium                headless Chromium, which opens out/report.html (tests/test_report_html.py)
 # Run as root (CI and the developer machines are), or with sudo available.
 set -euo pipefail
 
@@ -42,6 +43,7 @@ have valgrind || missing+=(valgrind)
 have cmake || missing+=(cmake)  # fmpy's source-FMU rebuild (tests/test_source_rebuild.py)
 have x86_64-w64-mingw32-gcc || missing+=(gcc-mingw-w64-x86-64)  # win64 binaries (tests/test_win64.py)
 { have wine && [ -x /usr/lib/wine/wine64 ]; } || missing+=(wine64 wine)
+have chromium || missing+=(chromium)  # the report page in a browser (tests/test_report_html.py)
 [ ${#missing[@]} -eq 0 ] || install "${missing[@]}"
 if ! fuzzer_ok; then
     install "libclang-rt-$(clang -dumpversion | cut -d. -f1)-dev"
@@ -52,4 +54,5 @@ fuzzer_ok || { echo "install_tools.sh: clang cannot build with -fsanitize=fuzzer
 valgrind --version >/dev/null
 x86_64-w64-mingw32-gcc --version >/dev/null
 wine --version >/dev/null 2>&1
-echo "install_tools.sh: gcc with ASan/UBSan, clang with libFuzzer, valgrind, MinGW-w64 and Wine are ready"
+chromium --version >/dev/null 2>&1
+echo "install_tools.sh: gcc with ASan/UBSan, clang with libFuzzer, valgrind, MinGW-w64, Wine and Chromium are ready"
