@@ -23,7 +23,6 @@ from typing import TYPE_CHECKING
 from harness.inputs.scenarios import PAPER_SCENARIOS, load_scenario
 from harness.output.results import atomic_write
 from harness.reproduction import report as md
-from harness.reproduction.claims import VERDICTS
 
 if TYPE_CHECKING:
     from harness.reproduction.evidence import Validation
