@@ -276,7 +276,6 @@ def small_validation(folder: Path) -> Validation:
 
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Validation]:
-    chromium()  # skip (or fail under CI) before simulating anything
     folder = tmp_path_factory.mktemp("report_html") / "out"
     val = small_validation(folder)
     return write_html(val, folder), val
@@ -297,6 +296,7 @@ def test_the_page_is_self_contained_and_its_summary_counts_the_claims(rendered) 
 
 
 def test_the_page_loads_in_chromium_without_errors(rendered) -> None:
+    chromium()  # skip (or fail under CI) first
     path, val = rendered
     work = path.parent.parent / "chromium"
     loaded = check_in_chromium(path, work)
@@ -312,6 +312,7 @@ def test_the_checks_catch_a_broken_figure_and_a_script_error(rendered) -> None:
     """What breaks the checks: a figure that is no PNG (the browser cannot decode it: the page's self-check and
     Python both say so), a PNG cut short (the browser still shows its top part: only Python's check finds it)
     and a script error (in Chromium's console log and in the self-check)."""
+    chromium()
     path, val = rendered
     text = path.read_text(encoding="utf-8")
     first, second = (image["src"] for image in parse(text).images[:2])
