@@ -1,7 +1,8 @@
 """report.html in a real browser: headless Chromium loads the page without a console error, every figure
 decodes (the page's own self-check, which --dump-dom shows, and independently here from each data URI's PNG),
 the summary shows the claim counts of the Validation, nothing is loaded from outside, every link resolves, and a
-screenshot is saved (the test's tmp folder and build/report_html/report.png, for a person to look at).
+screenshot is saved (the test's tmp folder and report_html/report.png in the build output folder, .build/ of a
+checkout, for a person to look at).
 
 The page is rendered from a small Validation made here (the free-motion step and the digging square for both
 controllers with the literal set, one two-plant sweep, two drawn figures, hand-made checks including a failing
@@ -36,11 +37,11 @@ from harness.reproduction.oracle_checks import CheckResult
 from harness.reproduction.report_html import PNG_SIGNATURE, esc, png_size, write_html
 from harness.reproduction.validate import VARIANTS
 from harness.simulation.excavator import DIST, ClosedLoop
+from fmu_helpers import BUILD
 from test_c_robustness import missing_tool
 
-ROOT = Path(__file__).resolve().parent.parent
-#: Where the screenshot is kept for a person to look at (build/ is not tracked).
-KEEP = ROOT / "build" / "report_html"
+#: Where the screenshot is kept for a person to look at (the project's build output, not tracked).
+KEEP = BUILD / "report_html"
 WINDOW = (1366, 900)
 #: A string that must come out escaped wherever the page shows it.
 HOSTILE = "<script>document.title='injected'</script> & \"quotes\""
