@@ -7,17 +7,19 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.cli import period
 from harness.errors import InputError
 from harness.design.summary import summary
 from harness.design.synthesis import load_design
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Register `design FILE [--at E1,E2,...]`."""
+    """Register `design FILE [--at E1,E2,...] [--period T [--json FILE] [--suggest MARGIN] [--s0 S1,S2,...]]`."""
     p = sub.add_parser("design", help="check a design file and print C, K_E, CB, eigenvalues, gains and bounds")
     p.add_argument("file", type=Path, help="a design file, e.g. designs/excavator.toml")
     p.add_argument("--at", default=None, metavar="E1,E2,...",
                    help="the error e = x - x_ref at which to print the switching gain (default: e = (1, 0, ...))")
+    period.add_options(p)
     p.set_defaults(func=cmd_design)
 
 
@@ -31,8 +33,9 @@ def cmd_design(args: argparse.Namespace) -> int:
             raise InputError(f"--at {args.at!r}: expected {design.n} comma-separated numbers") from None
         if at.shape != (design.n,) or not np.all(np.isfinite(at)):
             raise InputError(f"--at {args.at!r}: expected {design.n} finite comma-separated numbers")
+    start = period.check(args, design)
     print(summary(design, at), end="")
-    return 0
+    return period.run(args, design, start)
 
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:
