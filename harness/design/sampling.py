@@ -173,18 +173,23 @@ def severity(verdict: str) -> int:
     return VERDICTS.index(verdict)
 
 
-def zoh_spectral_radius(design: Design, plant: Plant, period: float, kappa: np.ndarray) -> float | None:
-    """Spectral radius of the exact sampled linear loop (Part I, Sec. 4, for any design): plant x' = A(p) x + B(p) u
-    discretised with u held over T (Phi, Gamma from one expm), u_k = -(K_E + diag(kappa) (CB)^T C) x_k (the law
-    (28) linearised at s = 0, regulation); None for an infinite slope."""
-    if not np.all(np.isfinite(kappa)):
-        return None
+def zoh_matrix(design: Design, plant: Plant, period: float, kappa: np.ndarray) -> np.ndarray:
+    """The exact sampled linear loop (Part I, Sec. 4, for any design): plant x' = A(p) x + B(p) u discretised with u
+    held over T (Phi, Gamma from one expm), u_k = -(K_E + diag(kappa) (CB)^T C) x_k (the law (28) linearised at
+    s = 0, regulation): x_{k+1} = (Phi - Gamma (K_E + diag(kappa) (CB)^T C)) x_k. Finite slopes only."""
     n, m = design.n, design.m
     aug = np.zeros((n + m, n + m))
     aug[:n, :n], aug[:n, n:] = plant.A * period, plant.B * period
     ex = expm(aug)
     gain = design.K_E + np.diag(kappa) @ design.CB.T @ design.C
-    return float(np.max(np.abs(np.linalg.eigvals(ex[:n, :n] - ex[:n, n:] @ gain))))
+    return ex[:n, :n] - ex[:n, n:] @ gain
+
+
+def zoh_spectral_radius(design: Design, plant: Plant, period: float, kappa: np.ndarray) -> float | None:
+    """Spectral radius of `zoh_matrix`; None for an infinite slope (sgn: no linearisation)."""
+    if not np.all(np.isfinite(kappa)):
+        return None
+    return float(np.max(np.abs(np.linalg.eigvals(zoh_matrix(design, plant, period, kappa)))))
 
 
 @dataclass
@@ -306,6 +311,14 @@ class PeriodReport:
     reaching: np.ndarray | None = None          # the longest over the plants
     reaching_nominal: np.ndarray | None = None
     suggestion: Suggestion | None = None
+    results_at_zero: list[PlantResult] | None = None  # (21) laws: (P1) at the slope at s = 0 itself
+
+    def verdicts_at_zero(self) -> list[str] | None:
+        """(21) laws: per channel the most severe verdict over the plants at the slope at s = 0 itself (gamma = 0
+        there, the switching term alone); None for the other laws (their slope at 0 is the rule's)."""
+        if self.results_at_zero is None:
+            return None
+        return [max((r.verdicts[j] for r in self.results_at_zero), key=severity) for j in range(self.design.m)]
 
     @property
     def margin(self) -> np.ndarray:
@@ -337,6 +350,12 @@ class PeriodReport:
     def ok(self) -> bool:
         """True when every channel converges or alternates on every plant."""
         return all(v in ("converges", "alternates") for v in self.verdicts)
+
+
+def at_zero(s: Slopes) -> Slopes:
+    """The slopes with kappa replaced by the slope at s = 0 itself (the (21) laws' sector term dropped)."""
+    return Slopes(g0=s.g0, switching=s.switching, fuzzy=s.fuzzy, kappa=s.kappa_zero, kappa_zero=s.kappa_zero,
+                  cb=s.cb)
 
 
 def _evaluate_all(design: Design, plant_list: list[Plant], period: float, s: Slopes) -> list[PlantResult]:
@@ -394,6 +413,8 @@ def evaluate(design: Design, period: float, s0: np.ndarray | None = None, s0_sou
     s = slopes(design)
     bound = first_order_bound(design, plant_list, period)
     report = PeriodReport(design, period, note, s, bound, _evaluate_all(design, plant_list, period, s))
+    if design.fuzzy_law in ("gamma", "gamma_delta"):
+        report.results_at_zero = _evaluate_all(design, plant_list, period, at_zero(s))
     if s0 is not None:
         phi0 = design.CB.T @ s0
         times = np.array([[reaching_time(design, j, float(phi0[j]), float((design.CB.T @ design.C @ p.B)[j, j]),
@@ -424,8 +445,8 @@ def text(report: PeriodReport) -> str:
     """The section `design FILE --period T` prints."""
     d, s, T = report.design, report.slopes, report.period
     lines = [f"sample period T = {T:g} s: the first-order map near s = 0 (docs/sampling-rule.md, Part II)",
-             "  s_{k+1} = (I - T C B_true K_s) s_k,  K_s = diag(kappa) (CB)^T,  kappa_j = g0_j / phi_bl_j + fuzzy slope "
-             "at 0 (per unit phi)",
+             "  s_{k+1} = (I - T C B_true K_s) s_k,  K_s = diag(kappa) (CB)^T,  kappa_j = g0_j / phi_bl_j + fuzzy "
+             "slope at 0 (per unit phi)",
              f"  B_true: {report.plants_note}"]
     law = {"tanh": "u_Fm / sigma_phi (27)", "gamma": "gamma_m (21) with (25), sector bound",
            "gamma_delta": "gamma_m (21) with (24), sector bound", "none": "none"}[d.fuzzy_law]
@@ -441,10 +462,10 @@ def text(report: PeriodReport) -> str:
                   f"{_num(report.bound[j])}; margin k_eff / bound = {_num(margin[j])}",
                   f"  verdict: {worst.verdicts[j]} (worst: {_where(worst)}, lambda = {_lam(worst.eigenvalues[j])}; "
                   f"plants: {spread})"]
-        if d.fuzzy_law in ("gamma", "gamma_delta"):
+        if report.results_at_zero is not None:
             lines.append(f"  at s = 0 itself (gamma of (24)/(25) is 0 there): k = {_num(s.k_zero[j])}, "
-                         f"{_num(s.k_zero[j] / report.bound[j])} of the bound; the sector bound covers |s_j| >> "
-                         "sigma_s,j")
+                         f"{_num(s.k_zero[j] / report.bound[j])} of the bound, verdict {report.verdicts_at_zero()[j]}; "
+                         "the verdict above (sector bound) covers |s_j| >> sigma_s,j")
         if report.reaching is not None:
             lines.append(f"  reaching time to |phi_j| <= phi_bl_j from s0: {_num(report.reaching[j])} s "
                          f"(nominal plant {_num(report.reaching_nominal[j])} s)")
@@ -485,13 +506,15 @@ def document(report: PeriodReport) -> dict:
     """The JSON document of --json (non-finite numbers become null when written by harness.output.results)."""
     d, s = report.design, report.slopes
     channels = []
+    at0 = report.verdicts_at_zero()
     for j in range(d.m):
         worst = report.worst(j)
         lam = worst.eigenvalues[j]
-        entry = {"channel": j + 1, "sgn": bool(s.relay[j]), "g0": s.g0[j], "phi_bl": d.phi_bl[j], "switching_slope": s.switching[j],
-                 "fuzzy_slope": s.fuzzy[j], "k_eff": s.k_eff[j], "k_at_zero": s.k_zero[j],
-                 "bound": report.bound[j], "margin": report.margin[j], "verdict": worst.verdicts[j], "worst_plant": worst.plant.label,
-                 "worst_plant_parameters": worst.plant.values,
+        entry = {"channel": j + 1, "sgn": bool(s.relay[j]), "g0": s.g0[j], "phi_bl": d.phi_bl[j],
+                 "switching_slope": s.switching[j], "fuzzy_slope": s.fuzzy[j], "k_eff": s.k_eff[j],
+                 "k_at_zero": s.k_zero[j], "bound": report.bound[j], "margin": report.margin[j],
+                 "verdict": worst.verdicts[j], "verdict_at_zero": worst.verdicts[j] if at0 is None else at0[j],
+                 "worst_plant": worst.plant.label, "worst_plant_parameters": worst.plant.values,
                  "eigenvalue": [lam.real, lam.imag] if math.isfinite(abs(lam)) else None,
                  "plants_by_verdict": {v: sum(r.verdicts[j] == v for r in report.results) for v in VERDICTS},
                  "reaching_time": None if report.reaching is None else report.reaching[j],
@@ -502,9 +525,9 @@ def document(report: PeriodReport) -> dict:
                  "plant_count": len(report.results), "spectral_radius": report.radius,
                  "zoh_spectral_radius": report.zoh_radius, "converging": report.ok,
                  "s0": None if report.s0 is None else report.s0.tolist(), "s0_source": report.s0_source or None,
-                 "units": {"k_eff": "u_j per unit s_j", "k_at_zero": "u_j per unit s_j", "bound": "u_j per unit s_j", "switching_slope":
-                           "u_j per unit phi_j", "fuzzy_slope": "u_j per unit phi_j", "reaching_time": "s",
-                           "period": "s"},
+                 "units": {"k_eff": "u_j per unit s_j", "k_at_zero": "u_j per unit s_j", "bound": "u_j per unit s_j",
+                           "switching_slope": "u_j per unit phi_j", "fuzzy_slope": "u_j per unit phi_j",
+                           "reaching_time": "s", "period": "s"},
                  "channels": channels}
     if report.suggestion is not None:
         sg = report.suggestion
