@@ -28,14 +28,16 @@ def cmd_study(args: argparse.Namespace) -> int:
         return parts.rule_check(args)
     if args.part == "diagnosis":
         return parts.diagnose(args)
+    if args.part == "period-check":
+        return parts.period_rule_check(args)
     return parts.explore(args)
 
 
 def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], int] = int) -> None:
     """Register the `study` sub-command (positive_int: the CLI's argparse type for counts >= 1)."""
     p = sub.add_parser("study", help="design-space study of SMC and FSMC (Pareto fronts), the sampling rule's check, "
-                                     "the +-30 %% sweep diagnosis")
-    p.add_argument("--part", choices=["explore", "rule-check", "diagnosis"], default="explore")
+                                     "the +-30 %% sweep diagnosis, the sampling rule of any design (period-check)")
+    p.add_argument("--part", choices=["explore", "rule-check", "diagnosis", "period-check"], default="explore")
     p.add_argument("--runs", type=positive_int, default=DEFAULT_RUNS, help="the least total runs of the study "
                    f"(default {DEFAULT_RUNS}); the design points per variant follow from it")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED)

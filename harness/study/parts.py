@@ -4,6 +4,7 @@ and the sweep diagnosis.
   study [--runs N] [--seed S] [--out DIR] [--draws P] [--jobs J]     the study (default part `explore`)
   study --part rule-check [--out DIR]                                 the rule's simulation check
   study --part diagnosis [--out DIR]                                  the +-30 % sweep diagnosis and the stable design
+  study --part period-check [--seed S] [--out DIR]                    the sampling rule of any design, by simulation
 
 Every file is written atomically; a failed run never overwrites an earlier result.
 """
@@ -17,7 +18,7 @@ import pandas as pd
 
 from harness.errors import InputError
 from harness.output.results import atomic_write
-from harness.study import claim, diagnosis, figures, rule, rulecheck, run, space, summary
+from harness.study import claim, diagnosis, figures, period_check, rule, rulecheck, run, space, summary
 
 
 def _csv(path: Path, table: pd.DataFrame) -> None:
@@ -142,4 +143,19 @@ def diagnose(args: argparse.Namespace) -> int:
     _csv(args.out / "diagnosis_runs.csv", runs)
     _csv(args.out / "diagnosis_bins.csv", bins)
     _csv(args.out / "diagnosis_stumps.csv", stumps)
+    return 0
+
+
+def period_rule_check(args: argparse.Namespace) -> int:
+    """The sampling rule of any design against simulation (harness.study.period_check): period_check.csv,
+    period_check_cases.csv and summary.md into args.out; prints the agreement rates."""
+    from harness import paths
+
+    start = time.perf_counter()
+    table = period_check.run_check(args.seed, period_check.RANDOM_DESIGNS, dist=paths.dist_dir())
+    period_check.write_outputs(table, args.out, args.seed, period_check.RANDOM_DESIGNS)
+    r = period_check.rates(table)
+    print(f"period check: {r['rows']} rows in {time.perf_counter() - start:.0f} s; verdict agreement "
+          f"{r['verdict']:.3f}, converging-or-not {r['converging']:.3f}, worst per (case, channel) "
+          f"{r['worst_verdict']:.3f} -> {args.out}")
     return 0
