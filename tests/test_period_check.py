@@ -60,7 +60,8 @@ def test_summary_and_docs_quote_the_table(table: pd.DataFrame) -> None:
 
 
 @pytest.mark.parametrize("label", RERUN)
-def test_rows_rerun_to_the_committed_result(table: pd.DataFrame, label: str, tmp_path_factory) -> None:
+def test_rows_rerun_to_the_committed_result(table: pd.DataFrame, label: str,
+                                            tmp_path_factory: pytest.TempPathFactory) -> None:
     """The seeded generator gives the committed designs, and re-running a case gives its committed rows."""
     if label.startswith("random"):
         folder = tmp_path_factory.getbasetemp() / "period_designs"

@@ -253,6 +253,7 @@ def _fuzzy_push(design: Design, j: int, phi: float, period: float, rate_scale: f
     c = period * rate_scale / (cb * float(par["sigma_ds"][j]))
 
     def excess(push: float) -> float:
+        """push minus what that push gives through the (24) factor: zero at the self-consistent push."""
         return push - min(g0 + core * math.exp(-c * push), u_max)
 
     high = min(g0 + core, u_max)
@@ -276,6 +277,7 @@ def reaching_time(design: Design, j: int, phi0: float, rate_scale: float, g0: fl
         return math.inf  # nothing pushes at the edge: the fuzzy terms vanish at phi = 0 (an exponential approach)
 
     def dt(phi: float) -> float:
+        """d t / d |phi_j| at |phi_j| = phi."""
         return 1.0 / (rate_scale * _fuzzy_push(design, j, phi, period, rate_scale, g0, u_max))
 
     value, _ = integrate.quad(dt, edge, start, limit=200)

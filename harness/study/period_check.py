@@ -17,13 +17,14 @@ differ where they do. The example designs' nominal cases are also run on their c
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -56,7 +57,7 @@ RELAY_START = 3.0
 BOUNDARY = 0.1
 
 
-def _oracle():
+def _oracle() -> ModuleType:
     """reference_data/design_oracle.py (the checkout's root put on sys.path if it is not there)."""
     if str(paths.ROOT) not in sys.path:
         sys.path.insert(0, str(paths.ROOT))
@@ -203,8 +204,9 @@ def random_cases(seed: int, count: int, folder: Path) -> list[Case]:
 
 
 # ------------------------------------------------------------------------------------------------ simulation
-def oracle_design(design: Design):
-    """The oracle's Design with the harness design's C (so that both speak of the same surface)."""
+def oracle_design(design: Design) -> Any:
+    """The oracle's Design (reference_data.design_oracle.Design) with the harness design's C (so that both speak of
+    the same surface)."""
     O = _oracle()
     return O.Design(A=design.A, B=design.B, C=design.C, delta=design.delta, epsilon=design.epsilon,
                     upsilon=design.upsilon, switching=design.switching_law, phi_bl=design.phi_bl,
