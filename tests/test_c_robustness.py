@@ -8,15 +8,19 @@ Runs the C programs of tests/c/:
       - under valgrind --error-exitcode=1 --leak-check=full against the normal build;
     the sanitizer and valgrind runs use --quick: every check, but the plant's input grid without the stiff
     combinations (long steps resting on an end stop with a large |u|, seconds of CPU each);
-  * fuzz_fmi.c, a libFuzzer target per FMU (clang), first on tests/c/regressions/<model>/, then for FUZZ_SECONDS
-    (default 60) seconds from the seed corpus tests/c/corpus/<model>/.
+  * fuzz_fmi.c, a libFuzzer target per FMU (clang), first on tests/c/regressions/<model>/, then from the seed corpus
+    tests/c/corpus/<model>/ for a fixed number of inputs (FUZZ_RUNS) with a fixed -seed (FUZZ_SEED), so that a run
+    does the same work on any machine, however fast, and a crash found in CI happens again on the same command.
+    A crashing input is kept in build/c_tests/fuzz_artifacts_<name>/ and printed in hex in the failure message.
 
 The tools come from tests/c/install_tools.sh. A missing tool fails the test under CI (CI=true) and skips it
-elsewhere. Logs go to build/c_tests/.
+elsewhere (tests/tools.py). Logs go to build/c_tests/.
 """
 from __future__ import annotations
 
+import functools
 import os
+import platform
 import re
 import shlex
 import shutil
@@ -26,8 +30,11 @@ import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
+from typing import NoReturn, Sequence
 
 import pytest
+
+from tools import missing, require_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "tests" / "c"
@@ -38,20 +45,39 @@ OUT = BUILD / "c_tests"
 MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
 # The second FMU of each run, for the cross-FMU checks (foreign instances, states and GUIDs).
 OTHER = {"fsmc": "hydraulic_axis", "hydraulic_axis": "fsmc", "axis_sensors": "fsmc"}
-IN_CI = os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
-FUZZ_SECONDS = int(os.environ.get("FUZZ_SECONDS", "60"))
+#: libFuzzer's -seed for every fuzz run (FUZZ_SEED overrides it to explore further by hand).
+FUZZ_SEED = int(os.environ.get("FUZZ_SEED", "2001"))
+#: Inputs per fuzz run, per target: about what the earlier 60 s runs (30 s for the design, sensor and FMI 3.0
+#: targets) executed on this project's 2-core machine (measured runs in parentheses), so each run takes about as
+#: long as it did. FUZZ_RUNS_FACTOR (default 1) scales them all for a longer hunt by hand.
+FUZZ_RUNS = {
+    "fsmc": 900_000,                  # (933 286 in 60 s)
+    "hydraulic_axis": 300_000,        # (302 237 in 60 s)
+    "axis_sensors": 750_000,          # (752 889 in 60 s)
+    "excavator": 450_000,             # (471 971 in 30 s)
+    "excavator_plant": 160_000,       # (164 386 in 30 s)
+    "fuzz_two_input": 450_000,        # (468 093 in 30 s)
+    "fuzz_two_input_plant": 100_000,  # (103 866 in 30 s)
+    "sensors_axis_sensors": 400_000,  # (421 211 in 30 s; test_sensors_robustness.py, then replayed under valgrind)
+    "fmi3_fsmc": 500_000,             # (502 973 in 30 s)
+    "fmi3_hydraulic_axis": 400_000,   # (423 534 in 30 s)
+    "fmi3_excavator": 500_000,        # (527 031 in 30 s)
+    "fmi3_two_input": 450_000,        # (467 306 in 30 s)
+}
+FUZZ_RUNS_FACTOR = float(os.environ.get("FUZZ_RUNS_FACTOR", "1"))
+#: A hang guard for one fuzz process, not a speed check: libFuzzer's own -timeout=20 catches a slow input.
+FUZZ_WALL_SECONDS = 3600
+#: At most this many bytes of a crashing input are printed in hex (libFuzzer's inputs here are a few KB).
+HEX_DUMP_LIMIT = 16384
 STRICT_C = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
 # The plant's work limit per communication step, lowered in the fuzz build so that every input runs in milliseconds.
 FUZZ_MAX_SUBSTEPS = "5000L"
 
 
-def missing_tool(message: str) -> None:
-    """Fail under CI (a tool that install_tools.sh should have provided), skip elsewhere."""
-    message += " (run tests/c/install_tools.sh)"
-    if IN_CI:
-        pytest.fail(message)
-    pytest.skip(message)
+def missing_tool(message: str) -> NoReturn:
+    """Fail under CI (a tool that install_tools.sh should have provided), skip elsewhere (tests/tools.py)."""
+    missing(message + " (run tests/c/install_tools.sh)")
 
 
 def c_compiler() -> list[str]:
@@ -225,9 +251,9 @@ def clang() -> str:
 
 @pytest.mark.parametrize("model", MODELS)
 def test_fuzz(clang, tmp_path, model):
-    """libFuzzer on the model linked directly: first every committed regression input, then FUZZ_SECONDS of fuzzing
-    from the seed corpus. A crash is saved under build/c_tests/fuzz_artifacts_<model>/: add it to
-    tests/c/regressions/<model>/ with the fix."""
+    """libFuzzer on the model linked directly: first every committed regression input, then FUZZ_RUNS[model] inputs
+    from the seed corpus with -seed=FUZZ_SEED. A crash is saved under build/c_tests/fuzz_artifacts_<model>/ and
+    dumped in the failure message: add it to tests/c/regressions/<model>/ with the fix."""
     gen = BUILD / "gen" / model
     assert (gen / "model_vars.h").is_file(), f"{gen / 'model_vars.h'} is missing: run `make build`"
     exe = tmp_path / f"fuzz_{model}"
@@ -241,7 +267,7 @@ def test_fuzz(clang, tmp_path, model):
         missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
     assert result.returncode == 0, f"compiling the fuzz target failed:\n{result.stderr}"
 
-    run_fuzzer(exe, model, C_DIR / "corpus" / model, FUZZ_SECONDS, tmp_path,
+    run_fuzzer(exe, model, C_DIR / "corpus" / model, tmp_path,
                sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file()))
 
 
@@ -252,30 +278,76 @@ def model_sources(model: str) -> list[str]:
     return [str(SRC / model / name if (SRC / model / name).is_file() else SRC / "common" / name) for name in sources]
 
 
-def run_fuzzer(exe: Path, name: str, seeds: Path, seconds: int, tmp_path: Path, regressions: list[Path] = ()) -> None:
-    """Run a libFuzzer target: first on every regression input, then for `seconds` from the seed corpus (new units
-    go to a scratch corpus); fail on any crash (saved under build/c_tests/fuzz_artifacts_<name>/) or when fewer
-    than 100 inputs per second ran."""
+def hex_dump(path: Path, limit: int = HEX_DUMP_LIMIT) -> str:
+    """The file as `xxd` shows it: offset, 16 bytes in hex, the printable ASCII; at most `limit` bytes."""
+    data = path.read_bytes()
+    lines = []
+    for offset in range(0, min(len(data), limit), 16):
+        chunk = data[offset:offset + 16]
+        hexes = " ".join(chunk[i:i + 2].hex() for i in range(0, len(chunk), 2))
+        text = "".join(chr(b) if 32 <= b < 127 else "." for b in chunk)
+        lines.append(f"{offset:08x}: {hexes:<39}  {text}")
+    if len(data) > limit:
+        lines.append(f"... {len(data) - limit} more bytes in the file")
+    return "\n".join(lines)
+
+
+def findings_report(artifacts: Path, exe: Path, replay: str) -> str:
+    """Every file libFuzzer left in `artifacts` (crash-, leak-, timeout-, oom-, slow-unit-...): its path, size and
+    hex dump, and the command that replays it, for the failure message (and so for the CI log)."""
+    parts = []
+    for path in sorted(p for p in artifacts.iterdir() if p.is_file()):
+        parts.append(f"--- {path} ({path.stat().st_size} bytes); replay: {exe} {path}\n{hex_dump(path)}")
+    parts.append(f"the run, to repeat it: {replay}")
+    return "\n".join(parts)
+
+
+@functools.lru_cache(maxsize=None)
+def no_aslr_prefix() -> tuple[str, ...]:
+    """`setarch <machine> -R`: the command prefix that runs a program with address randomisation off.
+
+    The fuzz targets compare pointers (instances, states), and libFuzzer feeds compared values back into its
+    mutations, so with randomised addresses two runs of one -seed part ways after a few thousand inputs; without,
+    they are the same run (the same corpus, file for file)."""
+    setarch = require_tool("setarch", "it runs the fuzzer with address randomisation off, so that -seed repeats a run")
+    prefix = (setarch, platform.machine(), "-R")
+    probe = subprocess.run([*prefix, "true"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        missing(f"{shlex.join(prefix)} cannot turn address randomisation off here: {probe.stderr.strip()}")
+    return prefix
+
+
+def run_fuzzer(exe: Path, name: str, seeds: Path, tmp_path: Path, regressions: Sequence[Path] = ()) -> int:
+    """Run a libFuzzer target: first on every regression input, then FUZZ_RUNS[name] inputs from the seed corpus
+    with -seed=FUZZ_SEED and address randomisation off (no_aslr_prefix: the same command on the same binary is the
+    same run; new units go to tmp_path/corpus); fail on any finding, with each input libFuzzer kept
+    (build/c_tests/fuzz_artifacts_<name>/) dumped in hex. Returns the number of inputs run. No speed is asserted:
+    a slow machine takes longer for the same work."""
     artifacts = OUT / f"fuzz_artifacts_{name}"
     shutil.rmtree(artifacts, ignore_errors=True)
     artifacts.mkdir(parents=True)
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1")
     if regressions:
-        result = run([str(exe), f"-artifact_prefix={artifacts}/", *map(str, regressions)], f"fuzz_regressions_{name}",
-                     120, env=env)
-        assert result.returncode == 0, f"a regression input fails again:\n{tail(result.stderr, 80)}"
+        command = [str(exe), f"-artifact_prefix={artifacts}/", *map(str, regressions)]
+        result = run(command, f"fuzz_regressions_{name}", 600, env=env)
+        assert result.returncode == 0, (f"a regression input fails again:\n{tail(result.stderr, 80)}\n"
+                                        f"{findings_report(artifacts, exe, shlex.join(command))}")
     assert len(list(seeds.glob("*"))) >= 3, f"the seed corpus {seeds} is missing"
     work_corpus = tmp_path / "corpus"  # new units go here; the committed seeds stay untouched
     work_corpus.mkdir()
-    result = run([str(exe), f"-max_total_time={seconds}", "-timeout=20", "-rss_limit_mb=2048",
-                  "-print_final_stats=1", f"-artifact_prefix={artifacts}/", str(work_corpus), str(seeds)],
-                 f"fuzz_{name}", seconds + 120, env=env)
+    runs = max(1, round(FUZZ_RUNS[name] * FUZZ_RUNS_FACTOR))
+    # -reload=0: the corpus is read once, so the run depends on the seed, the corpus and the binary only.
+    command = [*no_aslr_prefix(), str(exe), f"-seed={FUZZ_SEED}", f"-runs={runs}", "-reload=0", "-timeout=20", "-rss_limit_mb=2048",
+               "-print_final_stats=1", f"-artifact_prefix={artifacts}/", str(work_corpus), str(seeds)]
+    result = run(command, f"fuzz_{name}", FUZZ_WALL_SECONDS, env=env)
     found = sorted(p.name for p in artifacts.iterdir())
     assert result.returncode == 0 and not found, (
-        f"the fuzzer found a problem (inputs in {artifacts}: {found}):\n{tail(result.stderr, 80)}")
+        f"the fuzzer found a problem (exit status {result.returncode}, seed {FUZZ_SEED}, inputs in {artifacts}: "
+        f"{found}):\n{tail(result.stderr, 80)}\n{findings_report(artifacts, exe, shlex.join(command))}")
     done = re.findall(r"^#(\d+)\s+DONE\s+cov: (\d+) ft: (\d+) corp: (\d+)/\S+.*?exec/s: (\d+)", result.stderr, re.M)
     assert done, f"no libFuzzer summary in the output:\n{tail(result.stderr)}"
-    runs, cov, features, units, per_second = done[-1]
-    assert int(runs) >= 100 * seconds, f"only {runs} inputs ran in {seconds} s"
-    print(f"fuzz {name}: {runs} runs in {seconds} s ({per_second} exec/s), coverage {cov} edges, "
+    executed, cov, features, units, per_second = done[-1]
+    assert int(executed) >= runs, f"libFuzzer stopped after {executed} of {runs} inputs:\n{tail(result.stderr)}"
+    print(f"fuzz {name}: {executed} runs with -seed={FUZZ_SEED} ({per_second} exec/s), coverage {cov} edges, "
           f"{features} features, corpus {units} inputs, no crash")
+    return int(executed)

@@ -3,22 +3,20 @@ model through its generated variable table): the excavator design's controller a
 controller and plant of a two-input design (n = 4, m = 2) made here, so that every matrix loop runs with m > 1.
 
 The seed corpus is the fsmc one: its programs of FMI calls pick value references through the model's own table,
-so they are valid starting points for any model. FUZZ_SECONDS / 2 seconds per model (at least 15).
+so they are valid starting points for any model. A fixed number of inputs per model (FUZZ_RUNS of
+test_c_robustness.py, about the 30 s each model had before) with a fixed -seed; a crash is dumped in hex in the
+failure message.
 """
 from __future__ import annotations
 
-import os
-import re
-import shutil
 from pathlib import Path
 
 import pytest
 
 import build_fmu
-from test_c_robustness import C_DIR, OUT, SRC, STRICT_C, clang, missing_tool, run, tail  # noqa: F401 (fixture)
+from test_c_robustness import C_DIR, SRC, STRICT_C, clang, missing_tool, run, run_fuzzer  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
-SECONDS = max(15, int(os.environ.get("FUZZ_SECONDS", "60")) // 2)
 TWO_INPUT = """
 [design]
 name = "fuzz_two_input"
@@ -70,9 +68,11 @@ def test_fuzz_design(clang, tmp_path, targets, identifier):  # noqa: F811 (clang
     fuzz_linked_model(clang, tmp_path, identifier, SRC / template / "model.c", gen)
 
 
-def fuzz_linked_model(clang: str, tmp_path: Path, identifier: str, model_c: Path, gen: Path) -> None:
-    """Build fuzz_fmi.c linked with the glue, linalg.c and one model.c (its model_vars.h in gen), fuzz it for
-    SECONDS from the fsmc seed corpus, and fail on any finding or if fewer than 100 inputs per second ran."""
+def fuzz_linked_model(clang: str, tmp_path: Path, identifier: str, model_c: Path, gen: Path,
+                      name: str | None = None) -> int:
+    """Build fuzz_fmi.c linked with the glue, linalg.c and one model.c (its model_vars.h in gen) and fuzz it from
+    the fsmc seed corpus (run_fuzzer: FUZZ_RUNS[name or identifier] inputs, fixed seed; new units in
+    tmp_path/corpus); fail on any finding. Returns the number of inputs run."""
     exe = tmp_path / f"fuzz_{identifier}"
     command = [clang, *STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
                f"-I{SRC / 'include'}", f"-I{SRC / 'common'}", f"-I{gen}", str(C_DIR / "fuzz_fmi.c"),
@@ -83,20 +83,4 @@ def fuzz_linked_model(clang: str, tmp_path: Path, identifier: str, model_c: Path
     if result.returncode != 0 and "libclang_rt" in result.stderr:
         missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
     assert result.returncode == 0, f"compiling the fuzz target failed:\n{result.stderr}"
-    artifacts = OUT / f"fuzz_artifacts_{identifier}"
-    shutil.rmtree(artifacts, ignore_errors=True)
-    artifacts.mkdir(parents=True)
-    work = tmp_path / "corpus"
-    work.mkdir()
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1")
-    result = run([str(exe), f"-max_total_time={SECONDS}", "-timeout=20", "-rss_limit_mb=2048", "-print_final_stats=1",
-                  f"-artifact_prefix={artifacts}/", str(work), str(C_DIR / "corpus" / "fsmc")],
-                 f"fuzz_{identifier}", SECONDS + 120, env=env)
-    found = sorted(p.name for p in artifacts.iterdir())
-    assert result.returncode == 0 and not found, (
-        f"the fuzzer found a problem (inputs in {artifacts}: {found}):\n{tail(result.stderr, 80)}")
-    done = re.findall(r"^#(\d+)\s+DONE\s+cov: (\d+) ft: (\d+) corp: (\d+)/\S+.*?exec/s: (\d+)", result.stderr, re.M)
-    assert done, f"no libFuzzer summary in the output:\n{tail(result.stderr)}"
-    runs, cov, _, units, per_second = done[-1]
-    assert int(runs) >= 100 * SECONDS, f"only {runs} inputs ran in {SECONDS} s"
-    print(f"fuzz {identifier}: {runs} runs in {SECONDS} s ({per_second} exec/s), coverage {cov} edges, no crash")
+    return run_fuzzer(exe, name or identifier, C_DIR / "corpus" / "fsmc", tmp_path)

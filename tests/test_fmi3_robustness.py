@@ -5,7 +5,8 @@ fmi_robustness.c) against each dist/fmi3/<id>.fmu library, built with -std=c99 -
   * under valgrind --error-exitcode=1 --leak-check=full;
   * cross-compiled, under Wine against binaries/x86_64-windows/<id>.dll;
 and tests/c/fuzz_fmi3.c, a libFuzzer target (ASan/UBSan) compiled from the sources/ of each FMI 3.0 FMU
-(fsmc, hydraulic_axis and two design FMUs with their arrays), for FUZZ3_SECONDS (default 30) seconds each.
+(fsmc, hydraulic_axis and two design FMUs with their arrays), FUZZ_RUNS["fmi3_<id>"] inputs each (about 30 s) with
+a fixed -seed (test_c_robustness.py).
 Missing tools fail under CI and skip elsewhere (tests/c/install_tools.sh).
 """
 from __future__ import annotations
@@ -26,7 +27,6 @@ from test_c_robustness import (BUILD, C_DIR, DIST, FUZZ_MAX_SUBSTEPS, MODELS, OT
                                clang, compile_c, missing_tool, run, run_fuzzer, tail)
 
 MIN_CHECKS = 300
-FUZZ3_SECONDS = int(os.environ.get("FUZZ3_SECONDS", "30"))
 
 
 def fmu(model: str) -> Path:
@@ -142,7 +142,7 @@ def test_fmi3_robustness_under_wine(fmi3_fmus, mingw, wine, tmp_path, model):
 
 
 #: The FMI 3.0 glue is the same for every FMU; fuzzed on the two scalar models and on a single- and a two-input
-#: design (array variables of other shapes), FUZZ3_SECONDS each.
+#: design (array variables of other shapes), FUZZ_RUNS["fmi3_<id>"] inputs each.
 FUZZ3_FMUS = tuple(n for n in ("fsmc", "hydraulic_axis", "excavator", "two_input") if n in ALL_FMU_NAMES)
 
 
@@ -164,7 +164,7 @@ def test_fuzz_fmi3(clang, tmp_path, identifier):  # noqa: F811 (clang is a fixtu
         missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
     assert result.returncode == 0, f"compiling the FMI 3.0 fuzz target failed:\n{result.stderr}"
     seeds = C_DIR / "corpus" / (identifier if (C_DIR / "corpus" / identifier).is_dir() else "fsmc")
-    run_fuzzer(exe, f"fmi3_{identifier}", seeds, FUZZ3_SECONDS, tmp_path)
+    run_fuzzer(exe, f"fmi3_{identifier}", seeds, tmp_path)
 
 
 from test_win64 import mingw, wine  # noqa: E402,F401  (the MinGW-w64 and Wine fixtures)

@@ -4,7 +4,8 @@ The generic fuzz target tests/c/fuzz_fmi.c drives any model through its generate
 with hostile values, states, serialized buffers), linked directly with the sensor model: the same run as the design
 FMUs get (test_design_robustness.py). Besides crashes and sanitizer findings it aborts when a non-OK status goes
 unlogged, a NaN/Inf leaves fmi2GetReal with fmi2OK, fmi2DoStep allocates, or a serialized state does not round-trip.
-FUZZ_SECONDS / 2 seconds (at least 15). Every input of the corpus that run grew is then replayed through a plain
+FUZZ_RUNS["sensors_axis_sensors"] inputs with a fixed -seed (test_c_robustness.py). Every input of the corpus that
+run grew is then replayed through a plain
 (uninstrumented) build of the same target under valgrind's memcheck (tests/c/replay_inputs.c).
 """
 from __future__ import annotations
@@ -22,7 +23,7 @@ MODEL = "axis_sensors"
 def test_fuzz_axis_sensors_and_replay_under_valgrind(clang, tmp_path: Path) -> None:  # noqa: F811 (fixture)
     gen = tmp_path / "gen"
     build_fmu.generate(*build_fmu.model_inputs(MODEL), gen)
-    fuzz_linked_model(clang, tmp_path, MODEL, SRC / MODEL / "model.c", gen)
+    fuzz_linked_model(clang, tmp_path, MODEL, SRC / MODEL / "model.c", gen, name=f"sensors_{MODEL}")
     if not shutil.which("valgrind"):
         missing_tool("valgrind is not installed")
     corpus = sorted(p for p in (tmp_path / "corpus").iterdir() if p.is_file())
