@@ -5,6 +5,7 @@ A bad design file gives one line on stderr naming the file and the key, exit cod
 """
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -48,6 +49,51 @@ u_max = [10.0]
 """
 
 
+EPS = float(np.finfo(float).eps)
+#: The stated factor of the pole checks over the rounding-level bound eps * s^j (assert_poles_placed). Measured worst
+#: ratios |c_j| / (eps s^j): 0.41 on the shipped designs (two_mass_drive's triple pole; 0.23 for a simple pole, in
+#: two_input), 9.4 on the random systems of test_pole_placement (the pole -5 of [[-2, 1], -5], m = 2): 100 is ten
+#: times the worst. A misplaced pole misses by far more: a relative error of 1e-9 in one entry of K_E already fails.
+POLE_FACTOR = 100.0
+
+
+def assert_poles_placed(A: np.ndarray, B: np.ndarray, K_E: np.ndarray, wanted: np.ndarray, m: int) -> float:
+    """The eigenvalues of A - B K_E, by numpy alone (not the harness's pole_errors), are m zeros and the wanted
+    poles, each to what rounding allows; returns the worst ratio |c_j| / (eps s^j) (the measured conditioning).
+
+    s = ||A|| + ||B|| ||K_E|| (2-norms) is the scale of the rounding in forming A - B K_E and in eigvals (the
+    backward error is about eps s). A simple pole, and the m zeros (a semisimple eigenvalue: C (A - B K_E) = 0 gives
+    A - B K_E an m-dimensional null space), then move by about eps s. A repeated pole is ill-conditioned: a k-fold
+    pole is a k x k Jordan block (the sliding dynamics of m = 1 is nonderogatory), and a perturbation eps s splits it
+    into k eigenvalues about (eps s^k)^(1/k) = eps^(1/k) s away (6e-6 s for k = 3), so the eigenvalues themselves
+    cannot be held tightly. What stays well-conditioned is the polynomial of the cluster: with d_i the deviations of
+    the k eigenvalues nearest the pole, prod (z - d_i) = z^k + c_1 z^(k-1) + ... + c_k has c_j = O(eps s^j) (c_1 is
+    k times the cluster's mean deviation, c_k the product). So each pole of multiplicity k is checked by
+    |c_j| <= POLE_FACTOR eps s^j, j = 1..k; for k = 1 this is |lambda - wanted| <= POLE_FACTOR eps s."""
+    M = A - B @ K_E
+    s = float(np.linalg.norm(A, 2) + np.linalg.norm(B, 2) * np.linalg.norm(K_E, 2))
+    eig = np.linalg.eigvals(M)
+    eig = eig[np.argsort(np.abs(eig))]
+    zeros, got = eig[:m], eig[m:]
+    assert len(got) == len(wanted), (eig, wanted)
+    worst = float(np.abs(zeros).max() / (EPS * s))
+    assert worst <= POLE_FACTOR, f"the m = {m} eigenvalues at the origin are {zeros} (scale s = {s:.3g})"
+    # each wanted pole to one eigenvalue: the assignment with the smallest largest distance
+    order = min(itertools.permutations(range(len(got))),
+                key=lambda perm: max(abs(got[j] - w) for w, j in zip(wanted, perm)))
+    matched = got[list(order)]
+    for pole in dict.fromkeys(wanted.tolist()):  # each distinct pole once, in order
+        cluster = matched[wanted == pole] - pole
+        coefficients = np.poly(cluster)[1:]
+        for j, c in enumerate(coefficients, start=1):
+            ratio = float(abs(c) / (EPS * s ** j))
+            worst = max(worst, ratio)
+            assert ratio <= POLE_FACTOR, (
+                f"pole {pole} (multiplicity {len(cluster)}): eigenvalues {cluster + pole}, |c_{j}| = {abs(c):.3g} > "
+                f"{POLE_FACTOR:g} eps s^{j} = {POLE_FACTOR * EPS * s ** j:.3g} (s = {s:.3g})")
+    return worst
+
+
 def write(tmp_path: Path, text: str, name: str = "toy.toml") -> Path:
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")
@@ -64,8 +110,15 @@ def test_shipped_designs_synthesise(path: Path) -> None:
     eig = design.closed_loop_eigenvalues()
     assert np.sum(np.abs(eig) < 1e-6 * max(1.0, np.abs(eig).max())) >= design.m       # m at the origin (Remark 2)
     assert np.all(design.sliding_poles().real < 0)
-    for requested, achieved, error in pole_errors(design):
-        assert error <= 1e-4 * abs(requested), (requested, achieved)
+    if design.requested_poles is not None:  # the excavator gives C: test_excavator_design_is_the_paper_surface
+        worst = assert_poles_placed(design.A, design.B, design.K_E, np.asarray(design.requested_poles, complex),
+                                    design.m)
+        print(f"{path.stem}: worst |c_j| / (eps s^j) = {worst:.3g} (bound {POLE_FACTOR:g})")
+        # the harness's report (`design` command) names eigenvalues of A - B K_E and their true distances
+        eig = np.linalg.eigvals(design.A - design.B @ design.K_E)
+        for requested, achieved, error in pole_errors(design):
+            assert np.min(np.abs(eig - achieved)) <= 1e-12 * np.abs(eig).max(), (achieved, eig)
+            assert error == abs(requested - achieved)
 
 
 @pytest.mark.parametrize("poles, m", [([-1.0, -2.0], 1), ([[-1.0, 2.0]], 1), ([-3.0, -3.0], 1),
@@ -81,13 +134,8 @@ def test_pole_placement(poles: list, m: int) -> None:
                                                   if isinstance(p, list) else [complex(p)])])
     C = design_switching_matrix(A, B, wanted)
     K_E = np.linalg.solve(C @ B, C @ A)
-    eig = np.linalg.eigvals(A - B @ K_E)
-    eig = eig[np.argsort(np.abs(eig))]
-    assert np.all(np.abs(eig[:m]) < 1e-7)
-    got = np.sort_complex(eig[m:])
-    tol = 1e-3 if len(set(wanted)) < len(wanted) else 1e-7  # a repeated pole is sensitive: error ~ sqrt(eps)
-    for w in wanted:
-        assert np.min(np.abs(got - w)) < tol * max(1.0, abs(w)), (w, got)
+    worst = assert_poles_placed(A, B, K_E, wanted, m)  # a repeated pole through its cluster's polynomial
+    print(f"poles {poles}, m = {m}: worst |c_j| / (eps s^j) = {worst:.3g} (bound {POLE_FACTOR:g})")
     if m == 1:
         assert C[0, -1] == 1.0                                  # Remark 3
     else:
@@ -99,6 +147,8 @@ def test_excavator_design_is_the_paper_surface() -> None:
     np.testing.assert_array_equal(design.C, [[100.0, 20.0, 1.0]])
     poles = design.sliding_poles()
     assert np.all(np.abs(poles + 10.0) < 1e-5)                  # lambda^2 + c2 lambda + c1 = (lambda + 10)^2 (32)
+    # the same by numpy alone, the double pole -10 through its cluster's polynomial (measured ratio 5.6e-4)
+    assert_poles_placed(design.A, design.B, design.K_E, np.array([-10.0, -10.0], complex), design.m)
     b_hat = design.B[2, 0]
     a = -design.A[2]
     np.testing.assert_allclose(design.K_E[0], [-a[0] / b_hat, (100 - a[1]) / b_hat, (20 - a[2]) / b_hat],
