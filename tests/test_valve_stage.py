@@ -1,7 +1,12 @@
 """The optional servo-valve stage of hydraulic_axis: with valve_wn = 0 (the default) the plant is the model as it
-was before the stage existed, bit for bit (traces recorded then, tests/plant_traces.py); with valve_wn > 0 the spool
-follows the analytic second-order step response, stops at the valve's range and converges to the ideal valve as
-valve_wn grows. The closed loop through axis_sensors at its defaults is the recorded loop, bit for bit."""
+was before the stage existed (traces recorded then, tests/plant_traces.py), to within plant_traces.ULPS = 4 ulp of
+each output's largest magnitude; with valve_wn > 0 the spool follows the analytic second-order step response, stops
+at the valve's range and converges to the ideal valve as valve_wn grows. The closed loop through axis_sensors at its
+defaults is the recorded loop, to the same tolerance.
+
+The reference (tests/reference/plant_traces.json, `recorded_with`) was made with gcc 12.2.0 (Debian
+12.2.0-14+deb12u1, as `cc`, -std=c99 -O2) and glibc 2.36 (Debian GLIBC 2.36-9+deb12u15, whose libm gives sqrt,
+tanh, exp) on Linux x86_64; another compiler or libm may move the last bits, and a failure message names both."""
 from __future__ import annotations
 
 import json
@@ -29,16 +34,36 @@ def current() -> dict:
     return plant_traces.cases()
 
 
+def assert_matches_recording(rows: plant_traces.Rows, recorded: dict, case: str) -> None:
+    """rows equal the recorded case to within plant_traces.ULPS ulp of each output's largest |value|; the message
+    names the worst value of each output and both toolchains (the recording's and this machine's)."""
+    reference = plant_traces.decode(recorded["cases"][case]["values"])
+    assert len(rows) == len(reference) == recorded["cases"][case]["rows"]
+    worst = plant_traces.differences(rows, reference)
+    report = ", ".join(f"{name} {ulps:.3g} ulp at row {k} ({value!r} vs {ref!r})" for ulps, k, name, value, ref in worst)
+    assert all(ulps <= plant_traces.ULPS for ulps, *_ in worst), (
+        f"{case}: beyond {plant_traces.ULPS} ulp: {report}\nrecorded with {recorded['recorded_with']}\n"
+        f"this machine: {plant_traces.toolchain()}")
+    exact = plant_traces.digest(rows) == recorded["cases"][case]["sha256"]
+    print(f"{case}: bit for bit" if exact else f"{case}: within {plant_traces.ULPS} ulp ({report})")
+
+
 @pytest.mark.parametrize("case", ["open_loop_chattering_1ms", "open_loop_end_stop_1ms", "free_motion_fsmc_1ms",
                                   "free_motion_smc_10ms"])
-def test_default_plant_is_the_recorded_model_bit_for_bit(recorded: dict, current: dict, case: str) -> None:
-    """Every sampled row equal in its bit pattern, and the SHA-256 of all rows equal."""
-    rows = current[case]
-    reference = recorded[case]
-    assert len(rows) == reference["rows"]
-    for k, values in reference["sampled"].items():
-        assert [v.hex() for v in rows[int(k)]] == values, f"row {k} differs"
-    assert plant_traces.digest(rows) == reference["sha256"]
+def test_default_plant_is_the_recorded_model(recorded: dict, current: dict, case: str) -> None:
+    """Every row of every output within 4 ulp of the output's largest magnitude in the recorded case (gcc 12.2.0,
+    glibc 2.36: see the module's docstring)."""
+    assert recorded["ulps"] == plant_traces.ULPS
+    assert_matches_recording(current[case], recorded, case)
+
+
+def test_recording_names_its_toolchain(recorded: dict) -> None:
+    """The reference says what it was made with: the compiler's and the C library's version lines, the flags."""
+    made_with = recorded["recorded_with"]
+    assert made_with["compiler"].startswith("cc (Debian 12.2.0") and made_with["compiler"].endswith(" 12.2.0"), (
+        f"{made_with}: a new recording names another toolchain; say so in this module's docstring")
+    assert "GLIBC 2.36" in made_with["libc_and_libm"] and made_with["cflags"].startswith("-std=c99 -O2"), (
+        f"{made_with}: a new recording names another toolchain; say so in this module's docstring")
 
 
 # ------------------------------------------------------------------------------------------------ the spool stage
@@ -186,6 +211,6 @@ def test_state_with_the_spool_restores_bit_for_bit() -> None:
                                                         ("free_motion_smc_10ms", {"fuzzy_mode": 0}, 300, 1e-2)])
 def test_loop_through_the_ideal_sensor_block_is_the_recorded_loop(recorded: dict, case: str, controller: dict,
                                                                    steps: int, h: float) -> None:
-    """plant -> axis_sensors at its defaults -> fsmc, valve_wn = 0: the recorded closed loop, bit for bit."""
+    """plant -> axis_sensors at its defaults -> fsmc, valve_wn = 0: the recorded closed loop, within 4 ulp."""
     rows = plant_traces.closed_loop(controller, steps, h, {}, sensors={})
-    assert plant_traces.digest(rows) == recorded[case]["sha256"]
+    assert_matches_recording(rows, recorded, case)
