@@ -23,7 +23,13 @@ from fmu_helpers import FMUInstance, model_description
 
 STEP = 1e-3
 N_STEPS = 2000  # 2 s at 1 ms
-X_TOL = 1e-9  # m
+# Tolerances about ten times the worst error measured over the five scenarios (the FMU's own integration error: the
+# reference is solved to rtol 1e-13). Measured: max|dx| 1.42e-10 m (chatter; 1.40e-10 m variable steps);
+# max|dv| / max|v| 2.0e-7 (chatter, where max|v| is 0.022 m/s; 1.8e-8 steps, 4.8e-8 variable steps);
+# max|dp_L| / max|p_L| 9.7e-8 (variable steps; 4.2e-8 chatter, the worst at 1 ms).
+X_TOL = 1e-9  # m (7 x 1.42e-10)
+V_RTOL = 2e-6  # of max |v| (10 x 2.0e-7)
+P_RTOL = 1e-6  # of max |p_L| (10 x 9.7e-8)
 RTOL_REF = 1e-13
 ATOL_REF = (1e-14, 1e-13, 1e-5)  # x [m], v [m/s], p_L [Pa]
 SEED = 442
@@ -156,7 +162,7 @@ def references() -> dict[str, tuple[tuple[np.ndarray, np.ndarray, np.ndarray], n
 
 @pytest.mark.parametrize("name", ["chatter", "steps", "sine", "load_3400N"])
 def test_open_loop_matches_scipy(name: str, references: dict) -> None:
-    """2 s at 1 ms: max |x_FMU - x_ref| < 1e-9 m (and v, p_L to matching accuracy)."""
+    """2 s at 1 ms: max |x_FMU - x_ref| < X_TOL, max |v_FMU - v_ref| < V_RTOL max |v_ref|, and p_L likewise."""
     (us, fs, hs), ref = references[name]
     p = table_i()
     assert hs.sum() >= 2.0 - 1e-9
@@ -167,8 +173,8 @@ def test_open_loop_matches_scipy(name: str, references: dict) -> None:
     dp = np.abs(got[:, 2] - ref[:, 2]).max()
     print(f"{name}: max|dx| = {dx:.3g} m, max|dv| = {dv:.3g} m/s, max|dp_L| = {dp:.3g} Pa")
     assert dx < X_TOL, f"{name}: max |dx| = {dx:.3g} m"
-    assert dv < 1e-3 * np.abs(ref[:, 1]).max(), f"{name}: max |dv| = {dv:.3g} m/s"
-    assert dp < 1e-6 * np.abs(ref[:, 2]).max(), f"{name}: max |dp_L| = {dp:.3g} Pa"
+    assert dv < V_RTOL * np.abs(ref[:, 1]).max(), f"{name}: max |dv| = {dv:.3g} m/s"
+    assert dp < P_RTOL * np.abs(ref[:, 2]).max(), f"{name}: max |dp_L| = {dp:.3g} Pa"
     assert np.ptp(ref[:, 0]) > (1e-5 if name == "chatter" else 1e-2), "the scenario must move the piston"
 
 
@@ -180,10 +186,12 @@ def test_variable_step_sizes_match_scipy(references: dict) -> None:
     assert ref[:, 0].min() > 0.0 and ref[:, 0].max() < p["L"]
     got, _ = fmu_trajectory(us, fs, hs)
     dx = np.abs(got[:, 0] - ref[:, 0]).max()
+    dv = np.abs(got[:, 1] - ref[:, 1]).max()
     dp = np.abs(got[:, 2] - ref[:, 2]).max()
-    print(f"variable_steps ({len(hs)} steps): max|dx| = {dx:.3g} m, max|dp_L| = {dp:.3g} Pa")
+    print(f"variable_steps ({len(hs)} steps): max|dx| = {dx:.3g} m, max|dv| = {dv:.3g} m/s, max|dp_L| = {dp:.3g} Pa")
     assert dx < X_TOL, f"max |dx| = {dx:.3g} m"
-    assert dp < 1e-6 * np.abs(ref[:, 2]).max()
+    assert dv < V_RTOL * np.abs(ref[:, 1]).max(), f"max |dv| = {dv:.3g} m/s"
+    assert dp < P_RTOL * np.abs(ref[:, 2]).max(), f"max |dp_L| = {dp:.3g} Pa"
 
 
 @pytest.mark.parametrize("x0, f0", [(0.144, 0.0), (0.3, 3400.0), (0.0, 0.0), (0.442, -500.0)])
