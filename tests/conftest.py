@@ -1,4 +1,6 @@
-"""Session set-up for the FMU tests: (re)build dist/*.fmu once if it is missing or older than its sources."""
+"""Session set-up for the FMU tests: (re)build dist/*.fmu once if it is missing or older than its sources; and the
+skip policy (tests/skip_policy.py): the log ends with every skip and its reason, and under CI=true a skip not listed
+in tests/allowed_skips.txt fails the session."""
 from __future__ import annotations
 
 import sys
@@ -14,6 +16,17 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from fmu_helpers import ALL_FMU_NAMES, BUILD, DIST, SRC, fmu_path  # noqa: E402
+import skip_policy  # noqa: E402
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """The skip policy's --allowed-skips option."""
+    skip_policy.pytest_addoption(parser)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the skip policy for the session."""
+    skip_policy.pytest_configure(config)
 
 
 def source_files() -> list[Path]:

@@ -18,6 +18,7 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from fmu_helpers import FMU_NAMES, ROOT, SRC, fmu_path, model_description, unzip_dir
+from tools import require_tool
 
 import build_fmu  # noqa: E402  (loads fmu_src/codegen.py by path; fmu_src/ is never put on sys.path)
 
@@ -91,9 +92,7 @@ def test_archive_contains_sources_and_linux64_binary(name: str) -> None:
 
 def test_sources_compile_standalone(name: str, tmp_path: Path) -> None:
     """sources/ alone rebuilds a working library: same GUID, every FMI 2.0 Co-Simulation entry point."""
-    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler")
+    compiler = shutil.which(os.environ.get("CC", "cc")) or require_tool("gcc", "sources/ are compiled to check them")
     md = model_description(name)
     src = Path(unzip_dir(name)) / "sources"
     output = tmp_path / "rebuilt.so"
@@ -103,9 +102,8 @@ def test_sources_compile_standalone(name: str, tmp_path: Path) -> None:
                              str(output), "-lm"], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert md.guid.encode() in output.read_bytes()
-    if shutil.which("nm") is None:
-        pytest.skip("no nm")
-    symbols = subprocess.run(["nm", "-D", "--defined-only", str(output)], capture_output=True, text=True).stdout
+    nm = require_tool("nm", "it lists the rebuilt library's exported FMI functions (binutils)")
+    symbols = subprocess.run([nm, "-D", "--defined-only", str(output)], capture_output=True, text=True).stdout
     for fn in ("fmi2Instantiate", "fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetFMUstate",
                "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate", "fmi2FreeInstance"):
         assert re.search(rf"\bT {fn}\b", symbols), fn
@@ -114,15 +112,14 @@ def test_sources_compile_standalone(name: str, tmp_path: Path) -> None:
 def test_binary_needs_only_libc_and_libm(name: str) -> None:
     """readelf NEEDED entries are only libc/libm; ldd resolves nothing beyond those, the loader and the vDSO."""
     so = library(name)
-    if shutil.which("readelf") is None:
-        pytest.skip("no readelf")
-    dynamic = subprocess.run(["readelf", "-d", str(so)], capture_output=True, text=True, check=True).stdout
+    readelf = require_tool("readelf", "it reads the library's NEEDED entries (binutils)")
+    dynamic = subprocess.run([readelf, "-d", str(so)], capture_output=True, text=True, check=True).stdout
     needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]", dynamic))
     assert needed and needed <= ALLOWED_NEEDED, needed
-    if shutil.which("ldd"):
-        lines = subprocess.run(["ldd", str(so)], capture_output=True, text=True, check=True).stdout.splitlines()
-        resolved = {Path(line.split()[0]).name for line in lines if line.strip()}
-        assert resolved <= ALLOWED_LDD, resolved
+    ldd = require_tool("ldd", "it resolves the library's dependencies (libc-bin)")
+    lines = subprocess.run([ldd, str(so)], capture_output=True, text=True, check=True).stdout.splitlines()
+    resolved = {Path(line.split()[0]).name for line in lines if line.strip()}
+    assert resolved <= ALLOWED_LDD, resolved
     assert model_description(name).guid.encode() in so.read_bytes(), "the binary must embed its GUID"
 
 

@@ -232,9 +232,8 @@ def test_robustness_asan_ubsan(fmus, sanitized, model):
 @pytest.mark.parametrize("model", MODELS)
 def test_robustness_valgrind(fmus, robustness_program, model):
     """The normal build under valgrind's memcheck: no invalid access, no uninitialised use, no leak."""
-    if not shutil.which("valgrind"):
-        missing_tool("valgrind is not installed")
-    result = run(["valgrind", "--error-exitcode=1", "--leak-check=full", "--track-origins=yes",
+    valgrind = require_tool("valgrind", "memcheck runs the robustness program (tests/c/install_tools.sh)")
+    result = run([valgrind, "--error-exitcode=1", "--leak-check=full", "--track-origins=yes",
                   str(robustness_program), "--quick", *robustness_args(fmus, model)], f"robustness_valgrind_{model}",
                  400)
     assert "ERROR SUMMARY: 0 errors" in result.stderr, tail(result.stderr, 80)
@@ -243,10 +242,8 @@ def test_robustness_valgrind(fmus, robustness_program, model):
 
 @pytest.fixture(scope="module")
 def clang() -> str:
-    path = shutil.which("clang")
-    if path is None:
-        missing_tool("clang is not installed")
-    return path
+    """The clang that builds the libFuzzer targets."""
+    return require_tool("clang", "it builds the libFuzzer targets (tests/c/install_tools.sh)")
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -8,14 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from harness.paths import paper_file
 
 from harness.reproduction import claim_predicates as C
+from tools import require_paper
 from reference_data.generate_ideal_sliding import settling_time
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER = paper_file()  # the user's copy of the paper's text ($FSMC_PAPER); .ci/run names one
-NO_PAPER = "no paper text: set FSMC_PAPER to a copy of the paper's text to check the quotes"
 SCENARIOS = {p.stem: p for p in (ROOT / "harness" / "scenarios").glob("*.toml")}
 
 
@@ -36,9 +34,9 @@ def test_claims_file_loads_and_covers_all_result_sections(claims: list[C.Claim])
     assert sum(c.testable for c in claims) >= 12
 
 
-@pytest.mark.skipif(PAPER is None, reason=NO_PAPER)
 def test_every_quote_is_verbatim_from_the_paper(claims: list[C.Claim]) -> None:
-    paper = _norm(PAPER.read_text(encoding="utf-8"))
+    """Against the user's copy of the paper ($FSMC_PAPER; .ci/run names one): skipped without it, failed under CI."""
+    paper = _norm(require_paper().read_text(encoding="utf-8"))
     for c in claims:
         assert _norm(c.quote) in paper, c.id
 

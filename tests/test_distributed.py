@@ -10,6 +10,7 @@ from harness.errors import InputError
 from harness.simulation.native import METRICS, run_batch
 from harness.inputs.scenarios import load_scenario
 from harness.analysis.sweep import run_sweep
+from tools import require_module
 
 B_HAT = 206294.3672391279
 BOUNDARY_LAYER = {"phi_bl": 50.0, "sigma_phi": 50 * B_HAT}
@@ -32,7 +33,7 @@ def reference(batch):
 
 @pytest.fixture(scope="module")
 def client():
-    distributed = pytest.importorskip("distributed")
+    distributed = require_module("distributed", "the dask cluster of these tests (requirements.txt)")
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
         with distributed.Client(cluster) as c:
             yield c

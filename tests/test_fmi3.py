@@ -23,6 +23,7 @@ from fmpy.validation import validate_fmu
 from lxml import etree
 
 from fmu_helpers import ALL_FMU_NAMES, DESIGN_FMU_NAMES, DIST, FMU_NAMES, ROOT
+from tools import require_tool
 
 from harness.simulation.fmu import FMI_VERSION_ENV, use_fmi_version
 from harness.simulation.excavator import run_scenario
@@ -273,10 +274,7 @@ def test_build_description_is_valid(name: str, version: int) -> None:
 @pytest.fixture(scope="module")
 def rebuilt_fmi3(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Both FMI 3.0 FMUs rebuilt with fmpy.build (CMake) from sources/ and buildDescription.xml alone."""
-    if shutil.which("cmake") is None:
-        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
-            pytest.fail("cmake is not installed (tests/c/install_tools.sh)")
-        pytest.skip("cmake is not installed")
+    require_tool("cmake", "fmpy.build.build_platform_binary runs it (tests/c/install_tools.sh)")
     from fmpy.build import build_platform_binary
 
     work = tmp_path_factory.mktemp("fmi3_rebuild")

@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import re
 import shlex
-import shutil
 import sys
 import zipfile
 from pathlib import Path
@@ -23,6 +22,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmu_helpers import ALL_FMU_NAMES
+from tools import require_tool
 from test_c_robustness import (BUILD, C_DIR, DIST, FUZZ_MAX_SUBSTEPS, MODELS, OTHER, SANITIZE, SRC, STRICT_C, c_compiler,
                                clang, compile_c, missing_tool, run, run_fuzzer, tail)
 
@@ -122,9 +122,8 @@ def test_fmi3_robustness_asan_ubsan(fmi3_fmus, sanitized, model):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_fmi3_robustness_valgrind(fmi3_fmus, program, model):
-    if not shutil.which("valgrind"):
-        missing_tool("valgrind is not installed")
-    result = run(["valgrind", "--error-exitcode=1", "--leak-check=full", "--track-origins=yes", str(program),
+    valgrind = require_tool("valgrind", "memcheck runs the FMI 3.0 robustness program (tests/c/install_tools.sh)")
+    result = run([valgrind, "--error-exitcode=1", "--leak-check=full", "--track-origins=yes", str(program),
                   *arguments(fmi3_fmus, model)], f"fmi3_robustness_valgrind_{model}", 300)
     assert "ERROR SUMMARY: 0 errors" in result.stderr, tail(result.stderr, 80)
     assert_passed(result, model)

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
+from tools import missing
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / ".build" / "sanitize"
@@ -44,7 +44,7 @@ def _runtime(name: str) -> str | None:
 def test_runner_under_asan_and_ubsan():
     asan, ubsan = _runtime("libasan.so"), _runtime("libubsan.so")
     if asan is None or ubsan is None:
-        pytest.skip("gcc's ASan/UBSan runtimes are not installed")
+        missing("gcc's ASan/UBSan runtimes (libasan.so, libubsan.so) are not installed (Debian: libgcc-12-dev)")
     OUT.mkdir(parents=True, exist_ok=True)
     runner = OUT / "batch_runner.so"
     build = subprocess.run(["gcc", *FLAGS, f"-I{ROOT / 'fmu_src' / 'include'}", str(ROOT / "native" / "batch_runner.c"),

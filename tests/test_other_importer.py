@@ -30,6 +30,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.ssp.simulation import simulate_ssp
 from fmu_helpers import Slave, load_packaging  # noqa: E402
+from tools import missing
 
 try:
     from libcosimpy.CosimEnums import CosimVariableType
@@ -40,8 +41,8 @@ try:
     from libcosimpy.CosimSlave import CosimLocalSlave
     from libcosimpy.__about__ import __version__ as LIBCOSIMPY_VERSION
 except ImportError as exc:  # pragma: no cover - depends on the environment
-    pytest.skip(f"libcosimpy cannot be imported ({exc}); it is the second FMI master of these tests: "
-                "`pip install libcosimpy==0.0.6`", allow_module_level=True)
+    missing(f"libcosimpy cannot be imported ({exc}); it is the second FMI master of these tests: "
+            "`pip install libcosimpy==0.0.6` (requirements.txt)")
 
 ROOT = Path(__file__).resolve().parents[1]
 DIST = ROOT / "dist"

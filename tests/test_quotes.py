@@ -9,7 +9,7 @@ import pytest
 
 from harness.reproduction import quotes
 from harness.cli.main import main
-from harness.paths import paper_file
+from tools import require_paper
 
 
 def test_every_quote_of_both_files_is_collected() -> None:
@@ -35,6 +35,7 @@ def test_checker_accepts_a_text_with_every_quote_and_names_a_missing_one(tmp_pat
     assert f"not in the paper: {where}" in out
 
 
-@pytest.mark.skipif(paper_file() is None, reason="no paper text: set FSMC_PAPER to a copy of the paper's text")
 def test_every_quote_is_in_the_users_paper(capsys: pytest.CaptureFixture[str]) -> None:
+    """Against $FSMC_PAPER (skipped without it, failed under CI: tests/tools.py)."""
+    require_paper()
     assert main(["quotes"]) == 0, capsys.readouterr().out

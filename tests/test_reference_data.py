@@ -10,17 +10,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.paths import paper_file
 
 from harness.analysis.compare import compare_signal, read_reference_csv
 from reference_data import digitized_loader as D
 from reference_data import generate_ideal_sliding as G
 from reference_data import oracle as O
+from tools import require_paper
 
 ROOT = Path(__file__).resolve().parents[1]
 RD = ROOT / "reference_data"
-PAPER = paper_file()  # the user's copy of the paper's text ($FSMC_PAPER); .ci/run names one
-NO_PAPER = "no paper text: set FSMC_PAPER to a copy of the paper's text to check the quotes"
 SCENARIOS = sorted(p.stem for p in (ROOT / "harness" / "scenarios").glob("*.toml"))
 
 
@@ -80,9 +78,8 @@ def test_design_constants_from_eigenvalues(paper: dict) -> None:
     assert d["simulation_time_step"]["value"] == 0.001 and d["experiment_sampling_time"]["value"] == 0.010
 
 
-@pytest.mark.skipif(PAPER is None, reason=NO_PAPER)
 def test_paper_toml_quotes_are_verbatim(paper: dict) -> None:
-    text = re.sub(r"\s+", " ", PAPER.read_text(encoding="utf-8"))
+    text = re.sub(r"\s+", " ", require_paper().read_text(encoding="utf-8"))  # skipped without one, failed in CI
     quotes: list[str] = []
 
     def walk(node: object) -> None:

@@ -10,12 +10,12 @@ run grew is then replayed through a plain
 """
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import build_fmu
-from test_c_robustness import C_DIR, SRC, STRICT_C, c_compiler, clang, missing_tool, run, tail  # noqa: F401
+from test_c_robustness import C_DIR, SRC, STRICT_C, c_compiler, clang, run, tail  # noqa: F401
 from test_design_robustness import fuzz_linked_model
+from tools import require_tool
 
 MODEL = "axis_sensors"
 
@@ -24,8 +24,7 @@ def test_fuzz_axis_sensors_and_replay_under_valgrind(clang, tmp_path: Path) -> N
     gen = tmp_path / "gen"
     build_fmu.generate(*build_fmu.model_inputs(MODEL), gen)
     fuzz_linked_model(clang, tmp_path, MODEL, SRC / MODEL / "model.c", gen, name=f"sensors_{MODEL}")
-    if not shutil.which("valgrind"):
-        missing_tool("valgrind is not installed")
+    valgrind = require_tool("valgrind", "memcheck replays the fuzz corpus (tests/c/install_tools.sh)")
     corpus = sorted(p for p in (tmp_path / "corpus").iterdir() if p.is_file())
     assert len(corpus) > 50, f"the fuzz run grew only {len(corpus)} inputs"
     exe = tmp_path / "replay"
@@ -35,7 +34,7 @@ def test_fuzz_axis_sensors_and_replay_under_valgrind(clang, tmp_path: Path) -> N
                str(SRC / MODEL / "model.c"), "-lm", "-o", str(exe)]
     result = run(command, f"compile_replay_{MODEL}", 300)
     assert result.returncode == 0, f"compiling the replay program failed:\n{result.stderr}"
-    result = run(["valgrind", "--error-exitcode=1", "--leak-check=full", "--track-origins=yes", str(exe),
+    result = run([valgrind, "--error-exitcode=1", "--leak-check=full", "--track-origins=yes", str(exe),
                   *map(str, corpus)], f"replay_valgrind_{MODEL}", 600)
     assert result.returncode == 0 and "ERROR SUMMARY: 0 errors" in result.stderr, tail(result.stderr, 80)
     assert f"replayed {len(corpus)} inputs" in result.stdout

@@ -24,15 +24,13 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.validation import validate_fmu
 from fmu_helpers import load_packaging  # noqa: E402
+from tools import require_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 DIST = ROOT / "dist"
 MODELS = {"fsmc": "fsmc.fmu", "hydraulic_axis": "hydraulic_axis.fmu"}
 H = 1e-3
 
-if shutil.which("cmake") is None:  # pragma: no cover - depends on the environment
-    pytest.skip("cmake is not on PATH: fmpy.build.build_platform_binary needs it (apt-get install cmake)",
-                allow_module_level=True)
 
 
 
@@ -42,6 +40,7 @@ pk = load_packaging()
 @pytest.fixture(scope="module")
 def rebuilt(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A folder with both FMUs rebuilt from their sources (and nothing else of the original binaries)."""
+    require_tool("cmake", "fmpy.build.build_platform_binary runs it (apt-get install cmake; tests/c/install_tools.sh)")
     from fmpy.build import build_platform_binary
 
     work = tmp_path_factory.mktemp("source_rebuild")
@@ -64,12 +63,11 @@ def rebuilt(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def needed_libraries(fmu: Path, identifier: str, tmp: Path) -> set[str]:
-    """The NEEDED entries of the FMU's linux64 library (readelf), or an empty set without readelf."""
+    """The NEEDED entries of the FMU's linux64 library (readelf)."""
     with zipfile.ZipFile(fmu) as archive:
         library = Path(archive.extract(f"binaries/linux64/{identifier}.so", tmp / fmu.stem))
-    if shutil.which("readelf") is None:
-        return set()
-    dynamic = subprocess.run(["readelf", "-d", str(library)], capture_output=True, text=True, check=True).stdout
+    readelf = require_tool("readelf", "it reads the rebuilt library's NEEDED entries (binutils)")
+    dynamic = subprocess.run([readelf, "-d", str(library)], capture_output=True, text=True, check=True).stdout
     return {line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line}
 
 

@@ -11,14 +11,13 @@
   at t = 1 s is restored under Wine and continues as on Linux.
 
 Wine runs in its own prefix build/wine (nothing under $HOME); one wineserver is kept for the module. A missing
-cross compiler, objdump or Wine fails the tests under CI (CI=true) and skips them elsewhere
-(tests/c/install_tools.sh installs them).
+cross compiler, objdump or Wine fails the tests under CI (CI=true) and skips them elsewhere (tests/tools.py;
+tests/c/install_tools.sh installs them).
 """
 from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -28,6 +27,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmu_helpers import ALL_FMU_NAMES
+from tools import require_tool
 
 from test_c_robustness import (BUILD, C_DIR, DIST, MODELS, OTHER, OUT, SRC, STRICT_C, assert_all_checks_passed,
                                compile_c, missing_tool, run, tail)
@@ -80,16 +80,14 @@ def guid(model: str) -> str:
 
 @pytest.fixture(scope="module")
 def mingw() -> list[str]:
-    if shutil.which(MINGW) is None:
-        missing_tool(f"the MinGW-w64 cross compiler {MINGW} is not installed (Debian: gcc-mingw-w64-x86-64)")
-    return [MINGW]
+    return [require_tool(MINGW, "the MinGW-w64 cross compiler (Debian: gcc-mingw-w64-x86-64; tests/c/install_tools.sh)")]
 
 
 @pytest.fixture(scope="module")
 def wine():
     """A function that runs a Windows program under Wine in build/wine; one persistent wineserver for the module."""
-    if shutil.which("wine") is None or shutil.which("wineserver") is None:
-        missing_tool("Wine is not installed (Debian: wine64)")
+    for program in ("wine", "wineserver"):
+        require_tool(program, "Wine runs the DLLs (Debian: wine64; tests/c/install_tools.sh)")
     WINE_PREFIX.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, WINEPREFIX=str(WINE_PREFIX), WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=",
                WINEARCH="win64")
@@ -123,9 +121,8 @@ def wine():
 
 
 def objdump(path: Path) -> str:
-    if shutil.which(OBJDUMP) is None:
-        missing_tool(f"{OBJDUMP} is not installed (Debian: binutils-mingw-w64-x86-64)")
-    return subprocess.run([OBJDUMP, "-p", str(path)], capture_output=True, text=True, check=True).stdout
+    tool = require_tool(OBJDUMP, "it reads the DLLs' import and export tables (Debian: binutils-mingw-w64-x86-64)")
+    return subprocess.run([tool, "-p", str(path)], capture_output=True, text=True, check=True).stdout
 
 
 def imported_dlls(dump: str) -> set[str]:

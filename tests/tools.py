@@ -37,7 +37,7 @@ def missing(reason: str) -> NoReturn:
 
     Callable in a test, in a fixture and at module level (a module-level call under CI is a collection error)."""
     if in_ci():
-        pytest.fail(f"CI=true and a needed tool is missing: {reason}", pytrace=False)
+        pytest.fail(f"CI=true and a needed tool, package or file is missing: {reason}", pytrace=False)
     pytest.skip(reason, allow_module_level=True)
 
 
