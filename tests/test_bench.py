@@ -8,7 +8,6 @@ skip elsewhere, as the C robustness tests do.
 from __future__ import annotations
 
 import json
-import shutil
 import statistics
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from harness.bench.timing import (COUNTED_LOOPS, JSON_KEYS, NATIVE_KEYS, TARGETS
                                   alternated, build_bench_program, instruction_counts, judge, loop_instructions,
                                   loop_ratios, print_table, run_bench, verdict)
 from test_c_robustness import missing_tool
+from tools import require_tool
 
 #: Short long runs for the tests (seconds under cachegrind): N - 1 iterations each.
 SMALL = {"controller_instructions_per_update": 1001, "plant_instructions_per_step": 101,
@@ -28,8 +28,7 @@ SMALL = {"controller_instructions_per_update": 1001, "plant_instructions_per_ste
 @pytest.fixture(scope="module")
 def program(tmp_path_factory: pytest.TempPathFactory) -> BenchProgram:
     """bench/bench_fmu.c compiled against the dist/ FMUs' libraries."""
-    if not shutil.which("cc"):
-        missing_tool("cc is not on PATH")
+    require_tool("cc", "it compiles bench/bench_fmu.c")
     return build_bench_program(tmp_path_factory.mktemp("bench_fmu"))
 
 
