@@ -11,10 +11,10 @@ Runs the C programs of tests/c/:
   * fuzz_fmi.c, a libFuzzer target per FMU (clang), first on tests/c/regressions/<model>/, then from the seed corpus
     tests/c/corpus/<model>/ for a fixed number of inputs (FUZZ_RUNS) with a fixed -seed (FUZZ_SEED), so that a run
     does the same work on any machine, however fast, and a crash found in CI happens again on the same command.
-    A crashing input is kept in build/c_tests/fuzz_artifacts_<name>/ and printed in hex in the failure message.
+    A crashing input is kept in .build/c_tests/fuzz_artifacts_<name>/ and printed in hex in the failure message.
 
 The tools come from tests/c/install_tools.sh. A missing tool fails the test under CI (CI=true) and skips it
-elsewhere (tests/tools.py). Logs go to build/c_tests/.
+elsewhere (tests/tools.py). Logs go to .build/c_tests/.
 """
 from __future__ import annotations
 
@@ -249,7 +249,7 @@ def clang() -> str:
 @pytest.mark.parametrize("model", MODELS)
 def test_fuzz(clang, tmp_path, model):
     """libFuzzer on the model linked directly: first every committed regression input, then FUZZ_RUNS[model] inputs
-    from the seed corpus with -seed=FUZZ_SEED. A crash is saved under build/c_tests/fuzz_artifacts_<model>/ and
+    from the seed corpus with -seed=FUZZ_SEED. A crash is saved under .build/c_tests/fuzz_artifacts_<model>/ and
     dumped in the failure message: add it to tests/c/regressions/<model>/ with the fix."""
     gen = BUILD / "gen" / model
     assert (gen / "model_vars.h").is_file(), f"{gen / 'model_vars.h'} is missing: run `make build`"
@@ -318,7 +318,7 @@ def run_fuzzer(exe: Path, name: str, seeds: Path, tmp_path: Path, regressions: S
     """Run a libFuzzer target: first on every regression input, then FUZZ_RUNS[name] inputs from the seed corpus
     with -seed=FUZZ_SEED and address randomisation off (no_aslr_prefix: the same command on the same binary is the
     same run; new units go to tmp_path/corpus); fail on any finding, with each input libFuzzer kept
-    (build/c_tests/fuzz_artifacts_<name>/) dumped in hex. Returns the number of inputs run. No speed is asserted:
+    (.build/c_tests/fuzz_artifacts_<name>/) dumped in hex. Returns the number of inputs run. No speed is asserted:
     a slow machine takes longer for the same work."""
     artifacts = OUT / f"fuzz_artifacts_{name}"
     shutil.rmtree(artifacts, ignore_errors=True)
