@@ -89,7 +89,7 @@ CASES = [
     ("--set rejected by the FMU", ["run", "free_motion", "--set", "M=-3"], None, "rejected"),
     ("--set plant in a sweep", ["sweep", "digging", "--set", "M=30", "--runs", "2"], None, "not supported"),
     ("unknown scenario", ["run", "no_such_scenario"], None, "unknown scenario"),
-    ("scenario is a folder", ["run", "{dir}.toml"], None, "cannot read"),
+    ("scenario is a folder", ["run", "{dir}.toml"], None, "not a file"),
     ("--jobs 0", ["validate", "--jobs", "0"], None, "argument --jobs: must be >= 1"),
     ("--runs 0 shows the sweep's usage", ["sweep", "digging", "--runs", "0"], None, "usage: fsmc-harness sweep"),
     ("--runs not a number", ["sweep", "digging", "--runs", "x"], None, "'x' is not an integer"),
