@@ -17,6 +17,7 @@ skipped and builds linux64 only.
                                         # dist/fmi3/, then the SSP and the container
     python build_fmu.py --design designs/NAME.toml   # one design: dist/NAME.fmu, dist/NAME_plant.fmu (+ fmi3/)
     python build_fmu.py --sanitize      # ASan + UBSan instrumented linux64 libraries into build/sanitize/ (tests)
+    python build_fmu.py --model fsmc    # one model of fmu_src/ (repeatable; with --design: those too)
 
 A design file (Section II: any linear plant with n states and m inputs) instantiates the templates
 fmu_src/design_controller/ and fmu_src/design_plant/ with its sizes, name and matrices (see harness/design/).
@@ -311,7 +312,8 @@ def build(dist: Path, build_dir: Path, sanitize: bool = False, designs: list[Pat
             products += build_sanitized(model_toml, sources, build_dir, sizes, overrides, gen_name)
         else:
             products += build_model(model_toml, sources, dist, build_dir, targets, sizes, overrides, gen_name)
-    if not sanitize and "fsmc" in models:  # the closed loop as SSP and container FMU (FMI 2.0); loaded by path
+    # the closed loop as SSP and container FMU (FMI 2.0; loaded by path), once both of its FMUs are in dist
+    if not sanitize and "fsmc" in models and fmu_path(dist, "hydraulic_axis", 2).is_file():
         loop = __import__("runpy").run_path(str(SRC / "loop_packaging.py"))
         products += [loop["build_ssp"](dist), loop["build_container"](dist)]
         products.append(build_runner(find_compiler(), build_dir / "lib" / "batch_runner.so"))
@@ -325,13 +327,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sanitize", action="store_true", help="build ASan/UBSan libraries for the C tests instead")
     parser.add_argument("--design", type=Path, action="append", metavar="FILE",
                         help="build only the controller and plant FMUs of this design file (repeatable)")
+    parser.add_argument("--model", action="append", choices=MODELS,
+                        help="build only this model of fmu_src/ (repeatable; with --design, those designs too)")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     from harness.errors import InputError
 
     try:
-        if args.design:
-            products = build(args.dist, args.build_dir, sanitize=args.sanitize, designs=args.design, models=())
+        if args.design or args.model:
+            products = build(args.dist, args.build_dir, sanitize=args.sanitize, designs=args.design or [],
+                             models=tuple(args.model or ()))
         else:
             products = build(args.dist, args.build_dir, sanitize=args.sanitize)
     except (BuildError, ModelDefinitionError, InputError) as exc:

@@ -4,7 +4,7 @@ host, and every fault is reported).
 Runs the C programs of tests/c/:
   * fmi_robustness.c, built with -std=c99 -Wall -Wextra -Wpedantic -Werror, three ways:
       - against the libraries inside dist/*.fmu (the full program),
-      - with -fsanitize=address,undefined against build/sanitize/*.so (build_fmu.py --sanitize, same compiler),
+      - with -fsanitize=address,undefined against the libraries of build_fmu.py --sanitize (same compiler),
       - under valgrind --error-exitcode=1 --leak-check=full against the normal build;
     the sanitizer and valgrind runs use --quick: every check, but the plant's input grid without the stiff
     combinations (long steps resting on an end stop with a large |u|, seconds of CPU each);
@@ -12,7 +12,9 @@ Runs the C programs of tests/c/:
     (default 60) seconds from the seed corpus tests/c/corpus/<model>/.
 
 The tools come from tests/c/install_tools.sh. A missing tool fails the test under CI (CI=true) and skips it
-elsewhere. Logs go to build/c_tests/.
+elsewhere. Logs go to build/c_tests/. Every program, fuzz target and the sanitizer build is built once per sources
+and options in the test build cache (tests/build_cache.py, build/test_cache/), shared with the other C test files
+and across pytest-xdist workers.
 """
 from __future__ import annotations
 
@@ -29,12 +31,15 @@ from pathlib import Path
 
 import pytest
 
+from build_cache import build_inputs, c_test_sources, cached, key, tool_identity
+
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "tests" / "c"
 SRC = ROOT / "fmu_src"
 DIST = ROOT / "dist"
 BUILD = ROOT / "build"
 OUT = BUILD / "c_tests"
+GROWN = C_DIR / "corpus" / "grown"
 MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
 # The second FMU of each run, for the cross-FMU checks (foreign instances, states and GUIDs).
 OTHER = {"fsmc": "hydraulic_axis", "hydraulic_axis": "fsmc", "axis_sensors": "fsmc"}
@@ -85,9 +90,39 @@ def tail(text: str, lines: int = 60) -> str:
     return "\n".join(text.splitlines()[-lines:])
 
 
-def compile_c(command: list[str], what: str) -> None:
-    result = run(command, f"compile_{what}", timeout=180)
+def compile_c(command: list[str], what: str, timeout: float = 180, on_failure=None) -> None:
+    """Run a compile command (log: build/c_tests/compile_<what>.log); on failure call on_failure(result) if given
+    (a missing runtime: skip or fail as missing_tool does), then fail with the compiler's output."""
+    result = run(command, f"compile_{what}", timeout=timeout)
+    if result.returncode != 0 and on_failure is not None:
+        on_failure(result)
     assert result.returncode == 0, f"compiling {what} failed:\n$ {shlex.join(command)}\n{result.stdout}{result.stderr}"
+
+
+def compiled(what: str, command: list[str], exe_name: str, inputs: list[Path] = (), timeout: float = 180,
+             on_failure=None) -> Path:
+    """The program that `command -o <exe_name>` compiles (see compile_c), built once per content of its inputs (the
+    FMU build inputs, tests/c/ and the given files), compiler and command in the test build cache; its path."""
+    files = [*build_inputs(), *c_test_sources(), *inputs]
+    entry = key(files, [tool_identity((command[0],)), *command, exe_name])
+    folder = cached(f"program-{what}", entry,
+                    lambda out: compile_c([*command, "-o", str(out / exe_name)], what, timeout, on_failure))
+    return folder / exe_name
+
+
+def sanitize_build(compiler: list[str]) -> Path:
+    """The folder into which `build_fmu.py --sanitize --build-dir` (CC = compiler) wrote the ASan + UBSan libraries
+    sanitize/<id>.so (FMI 2.0) and sanitize/fmi3/<id>.so (FMI 3.0) of the three models (--model: the design FMUs'
+    instrumented libraries are not used here): run once per sources and compiler in the test build cache, shared by
+    this file and test_fmi3_robustness.py."""
+    def build(out: Path) -> None:
+        env = dict(os.environ, CC=shlex.join(compiler))
+        models = [arg for model in MODELS for arg in ("--model", model)]
+        result = run([sys.executable, str(ROOT / "build_fmu.py"), "--sanitize", *models, "--build-dir", str(out)],
+                     "build_sanitize", 300, env=env, cwd=ROOT)
+        assert result.returncode == 0, f"build_fmu.py --sanitize failed:\n{result.stdout}{result.stderr}"
+
+    return cached("sanitize", key(build_inputs(), [tool_identity(tuple(compiler)), *compiler]), build)
 
 
 # ------------------------------------------------------------------------------------------------ fixtures
@@ -112,33 +147,29 @@ def fmus(tmp_path_factory) -> dict[str, dict[str, str]]:
 
 
 @pytest.fixture(scope="module")
-def robustness_program(tmp_path_factory) -> Path:
+def robustness_program() -> Path:
     """fmi_robustness built normally (also the binary that valgrind runs)."""
     compiler = c_compiler()
-    exe = tmp_path_factory.mktemp("robustness") / "fmi_robustness"
-    compile_c([*compiler, *STRICT_C, "-O2", "-g", f"-I{SRC / 'include'}", str(C_DIR / "fmi_robustness.c"),
-               "-o", str(exe), "-ldl", "-lpthread", "-lm"], "fmi_robustness")
-    return exe
+    return compiled("fmi_robustness", [*compiler, *STRICT_C, "-O2", "-g", f"-I{SRC / 'include'}",
+                                       str(C_DIR / "fmi_robustness.c"), "-ldl", "-lpthread", "-lm"],
+                    "fmi_robustness")
 
 
 @pytest.fixture(scope="module")
 def sanitized(tmp_path_factory) -> tuple[Path, dict[str, Path]]:
-    """fmi_robustness with ASan+UBSan, and build/sanitize/*.so built by build_fmu.py --sanitize with the same compiler."""
+    """fmi_robustness with ASan+UBSan, and the libraries of build_fmu.py --sanitize built with the same compiler."""
     compiler = c_compiler()
     probe_dir = tmp_path_factory.mktemp("asan_probe")
     (probe_dir / "main.c").write_text("int main(void) { return 0; }\n")
     probe = run([*compiler, *SANITIZE, str(probe_dir / "main.c"), "-o", str(probe_dir / "main")], "probe_asan", 60)
     if probe.returncode != 0:
         missing_tool(f"{compiler[0]} cannot link -fsanitize=address,undefined programs: {probe.stderr.strip()}")
-    env = dict(os.environ, CC=shlex.join(compiler))
-    result = run([sys.executable, str(ROOT / "build_fmu.py"), "--sanitize"], "build_sanitize", 300, env=env, cwd=ROOT)
-    assert result.returncode == 0, f"build_fmu.py --sanitize failed:\n{result.stdout}{result.stderr}"
-    libs = {model: BUILD / "sanitize" / f"{model}.so" for model in MODELS}
+    libs = {model: sanitize_build(compiler) / "sanitize" / f"{model}.so" for model in MODELS}
     for lib in libs.values():
         assert lib.is_file(), f"build_fmu.py --sanitize did not write {lib}"
-    exe = tmp_path_factory.mktemp("robustness_asan") / "fmi_robustness_asan"
-    compile_c([*compiler, *STRICT_C, *SANITIZE, "-O1", "-g", f"-I{SRC / 'include'}", str(C_DIR / "fmi_robustness.c"),
-               "-o", str(exe), "-ldl", "-lpthread", "-lm"], "fmi_robustness_asan")
+    exe = compiled("fmi_robustness_asan", [*compiler, *STRICT_C, *SANITIZE, "-O1", "-g", f"-I{SRC / 'include'}",
+                                           str(C_DIR / "fmi_robustness.c"), "-ldl", "-lpthread", "-lm"],
+                   "fmi_robustness_asan")
     return exe, libs
 
 
@@ -230,19 +261,20 @@ def test_fuzz(clang, tmp_path, model):
     tests/c/regressions/<model>/ with the fix."""
     gen = BUILD / "gen" / model
     assert (gen / "model_vars.h").is_file(), f"{gen / 'model_vars.h'} is missing: run `make build`"
-    exe = tmp_path / f"fuzz_{model}"
     command = [clang, *STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
                f"-DMAX_SUBSTEPS={FUZZ_MAX_SUBSTEPS}", f"-I{SRC / 'include'}", f"-I{SRC / 'common'}", f"-I{gen}",
                str(C_DIR / "fuzz_fmi.c"), str(SRC / "common" / "fmu_core.c"), str(SRC / "common" / "fmu_glue.c"),
-               *model_sources(model), "-lm",
-               "-o", str(exe)]
-    result = run(command, f"compile_fuzz_{model}", 300)
-    if result.returncode != 0 and "libclang_rt" in result.stderr:
-        missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
-    assert result.returncode == 0, f"compiling the fuzz target failed:\n{result.stderr}"
+               *model_sources(model), "-lm"]
+    exe = compiled(f"fuzz_{model}", command, f"fuzz_{model}", [gen / "model_vars.h"], 300, fuzzer_runtime_missing)
 
     run_fuzzer(exe, model, C_DIR / "corpus" / model, FUZZ_SECONDS, tmp_path,
                sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file()))
+
+
+def fuzzer_runtime_missing(result: subprocess.CompletedProcess) -> None:
+    """on_failure of a libFuzzer target's compilation: clang without its runtimes is a missing tool."""
+    if "libclang_rt" in result.stderr:
+        missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
 
 
 def model_sources(model: str) -> list[str]:
@@ -252,10 +284,44 @@ def model_sources(model: str) -> list[str]:
     return [str(SRC / model / name if (SRC / model / name).is_file() else SRC / "common" / name) for name in sources]
 
 
+def grown_corpus(name: str, tmp_path: Path) -> Path | None:
+    """tests/c/corpus/grown/<name>.zip (the inputs of a long fuzz run of this target that add coverage; see
+    store_grown_corpus) extracted into tmp_path/grown, or None if the target has none."""
+    archive = GROWN / f"{name}.zip"
+    if not archive.is_file():
+        return None
+    folder = tmp_path / "grown"
+    with zipfile.ZipFile(archive) as zipped:
+        zipped.extractall(folder)
+    return folder
+
+
+def store_grown_corpus(exe: Path, name: str, corpora: list[Path], tmp_path: Path) -> None:
+    """With FUZZ_GROW_CORPUS=1: merge the corpora (the run's new units, the old grown corpus, the seeds) with
+    libFuzzer's -merge=1 -use_counters=0 (the smallest set of inputs that covers every edge they cover) and write
+    it to tests/c/corpus/grown/<name>.zip, reproducibly (sorted names, fixed timestamps)."""
+    merged = tmp_path / "merged"
+    merged.mkdir()
+    result = run([str(exe), "-merge=1", "-use_counters=0", str(merged), *map(str, corpora)], f"fuzz_merge_{name}",
+                 600, env=dict(os.environ, ASAN_OPTIONS="detect_leaks=0"))
+    assert result.returncode == 0, f"merging the corpus of {name} failed:\n{tail(result.stderr)}"
+    seeds = {p.read_bytes() for p in corpora[-1].iterdir() if p.is_file()}  # committed already, as themselves
+    for path in list(merged.iterdir()):
+        if path.read_bytes() in seeds:
+            path.unlink()
+    GROWN.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(GROWN / f"{name}.zip", "w", zipfile.ZIP_DEFLATED) as zipped:
+        for path in sorted(merged.iterdir()):
+            zipped.writestr(zipfile.ZipInfo(path.name, date_time=(1980, 1, 1, 0, 0, 0)), path.read_bytes(),
+                            zipfile.ZIP_DEFLATED)
+    print(f"grown corpus of {name}: {len(list(merged.iterdir()))} inputs -> {GROWN / f'{name}.zip'}")
+
+
 def run_fuzzer(exe: Path, name: str, seeds: Path, seconds: int, tmp_path: Path, regressions: list[Path] = ()) -> None:
-    """Run a libFuzzer target: first on every regression input, then for `seconds` from the seed corpus (new units
-    go to a scratch corpus); fail on any crash (saved under build/c_tests/fuzz_artifacts_<name>/) or when fewer
-    than 100 inputs per second ran."""
+    """Run a libFuzzer target: first on every regression input, then for `seconds` from the seed corpus and the
+    target's grown corpus (tests/c/corpus/grown/<name>.zip: libFuzzer first runs every input of both, so the run
+    starts from the coverage a long run reached; new units go to a scratch corpus); fail on any crash (saved under
+    build/c_tests/fuzz_artifacts_<name>/) or when fewer than 100 inputs per second ran."""
     artifacts = OUT / f"fuzz_artifacts_{name}"
     shutil.rmtree(artifacts, ignore_errors=True)
     artifacts.mkdir(parents=True)
@@ -265,11 +331,12 @@ def run_fuzzer(exe: Path, name: str, seeds: Path, seconds: int, tmp_path: Path, 
                      120, env=env)
         assert result.returncode == 0, f"a regression input fails again:\n{tail(result.stderr, 80)}"
     assert len(list(seeds.glob("*"))) >= 3, f"the seed corpus {seeds} is missing"
+    grown = grown_corpus(name, tmp_path)
     work_corpus = tmp_path / "corpus"  # new units go here; the committed seeds stay untouched
     work_corpus.mkdir()
     result = run([str(exe), f"-max_total_time={seconds}", "-timeout=20", "-rss_limit_mb=2048",
-                  "-print_final_stats=1", f"-artifact_prefix={artifacts}/", str(work_corpus), str(seeds)],
-                 f"fuzz_{name}", seconds + 120, env=env)
+                  "-print_final_stats=1", f"-artifact_prefix={artifacts}/", str(work_corpus), str(seeds),
+                  *([str(grown)] if grown else [])], f"fuzz_{name}", seconds + 120, env=env)
     found = sorted(p.name for p in artifacts.iterdir())
     assert result.returncode == 0 and not found, (
         f"the fuzzer found a problem (inputs in {artifacts}: {found}):\n{tail(result.stderr, 80)}")
@@ -279,3 +346,5 @@ def run_fuzzer(exe: Path, name: str, seeds: Path, seconds: int, tmp_path: Path, 
     assert int(runs) >= 100 * seconds, f"only {runs} inputs ran in {seconds} s"
     print(f"fuzz {name}: {runs} runs in {seconds} s ({per_second} exec/s), coverage {cov} edges, "
           f"{features} features, corpus {units} inputs, no crash")
+    if os.environ.get("FUZZ_GROW_CORPUS") == "1":
+        store_grown_corpus(exe, name, [work_corpus, *([grown] if grown else []), seeds], tmp_path)

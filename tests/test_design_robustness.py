@@ -8,14 +8,13 @@ so they are valid starting points for any model. FUZZ_SECONDS / 2 seconds per mo
 from __future__ import annotations
 
 import os
-import re
-import shutil
 from pathlib import Path
 
 import pytest
 
 import build_fmu
-from test_c_robustness import C_DIR, OUT, SRC, STRICT_C, clang, missing_tool, run, tail  # noqa: F401 (fixture)
+from build_cache import build_inputs, cached, key
+from test_c_robustness import C_DIR, SRC, STRICT_C, clang, compiled, fuzzer_runtime_missing, run_fuzzer  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 SECONDS = max(15, int(os.environ.get("FUZZ_SECONDS", "60")) // 2)
@@ -60,8 +59,19 @@ def _targets(tmp: Path) -> dict[str, tuple[str, Path]]:
 
 
 @pytest.fixture(scope="module")
-def targets(tmp_path_factory) -> dict[str, tuple[str, Path]]:
-    return _targets(tmp_path_factory.mktemp("design_fuzz"))
+def targets() -> dict[str, tuple[str, Path]]:
+    """The generated headers, made once per sources in the test build cache (a fixed folder, so that the fuzz
+    targets compiled against them are cached too)."""
+    folder = cached("design-fuzz-gen", key(build_inputs(), [TWO_INPUT]), _targets)
+    return _targets_in(folder)
+
+
+def _targets_in(folder: Path) -> dict[str, tuple[str, Path]]:
+    """_targets' mapping for a folder that _targets has filled."""
+    design_file = folder / "fuzz_two_input.toml"
+    return {identifier: (template, folder / "gen" / identifier)
+            for path in (ROOT / "designs" / "excavator.toml", design_file)
+            for template, identifier, _, _ in build_fmu.design_models(path)}
 
 
 @pytest.mark.parametrize("identifier", ["excavator", "excavator_plant", "fuzz_two_input", "fuzz_two_input_plant"])
@@ -70,33 +80,17 @@ def test_fuzz_design(clang, tmp_path, targets, identifier):  # noqa: F811 (clang
     fuzz_linked_model(clang, tmp_path, identifier, SRC / template / "model.c", gen)
 
 
-def fuzz_linked_model(clang: str, tmp_path: Path, identifier: str, model_c: Path, gen: Path) -> None:
+def fuzz_linked_model(clang: str, tmp_path: Path, identifier: str, model_c: Path, gen: Path,
+                      name: str | None = None) -> None:
     """Build fuzz_fmi.c linked with the glue, linalg.c and one model.c (its model_vars.h in gen), fuzz it for
-    SECONDS from the fsmc seed corpus, and fail on any finding or if fewer than 100 inputs per second ran."""
-    exe = tmp_path / f"fuzz_{identifier}"
+    SECONDS from the fsmc seed corpus and the target's grown corpus (test_c_robustness.run_fuzzer; name: the
+    run's name for its logs, artifacts and grown corpus, default the identifier), and fail on any finding or if
+    fewer than 100 inputs per second ran."""
     command = [clang, *STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
                f"-I{SRC / 'include'}", f"-I{SRC / 'common'}", f"-I{gen}", str(C_DIR / "fuzz_fmi.c"),
                str(SRC / "common" / "fmu_core.c"), str(SRC / "common" / "fmu_glue.c"), str(SRC / "common" / "linalg.c"),
                str(model_c),
-               "-lm", "-o", str(exe)]
-    result = run(command, f"compile_fuzz_{identifier}", 300)
-    if result.returncode != 0 and "libclang_rt" in result.stderr:
-        missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
-    assert result.returncode == 0, f"compiling the fuzz target failed:\n{result.stderr}"
-    artifacts = OUT / f"fuzz_artifacts_{identifier}"
-    shutil.rmtree(artifacts, ignore_errors=True)
-    artifacts.mkdir(parents=True)
-    work = tmp_path / "corpus"
-    work.mkdir()
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1")
-    result = run([str(exe), f"-max_total_time={SECONDS}", "-timeout=20", "-rss_limit_mb=2048", "-print_final_stats=1",
-                  f"-artifact_prefix={artifacts}/", str(work), str(C_DIR / "corpus" / "fsmc")],
-                 f"fuzz_{identifier}", SECONDS + 120, env=env)
-    found = sorted(p.name for p in artifacts.iterdir())
-    assert result.returncode == 0 and not found, (
-        f"the fuzzer found a problem (inputs in {artifacts}: {found}):\n{tail(result.stderr, 80)}")
-    done = re.findall(r"^#(\d+)\s+DONE\s+cov: (\d+) ft: (\d+) corp: (\d+)/\S+.*?exec/s: (\d+)", result.stderr, re.M)
-    assert done, f"no libFuzzer summary in the output:\n{tail(result.stderr)}"
-    runs, cov, _, units, per_second = done[-1]
-    assert int(runs) >= 100 * SECONDS, f"only {runs} inputs ran in {SECONDS} s"
-    print(f"fuzz {identifier}: {runs} runs in {SECONDS} s ({per_second} exec/s), coverage {cov} edges, no crash")
+               "-lm"]
+    exe = compiled(f"fuzz_linked_{identifier}", command, f"fuzz_{identifier}", [gen / "model_vars.h"], 300,
+                   fuzzer_runtime_missing)
+    run_fuzzer(exe, name or identifier, C_DIR / "corpus" / "fsmc", SECONDS, tmp_path)

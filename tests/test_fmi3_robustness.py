@@ -1,29 +1,30 @@
 """Robustness of the FMI 3.0 glue through its raw C API: tests/c/fmi3_robustness.c (the FMI 3.0 twin of
 fmi_robustness.c) against each dist/fmi3/<id>.fmu library, built with -std=c99 -Wall -Wextra -Wpedantic -Werror:
   * natively against the shipped binaries/x86_64-linux library;
-  * with -fsanitize=address,undefined against build/sanitize/fmi3/<id>.so (build_fmu.py --sanitize);
+  * with -fsanitize=address,undefined against the sanitize/fmi3/<id>.so of build_fmu.py --sanitize;
   * under valgrind --error-exitcode=1 --leak-check=full;
   * cross-compiled, under Wine against binaries/x86_64-windows/<id>.dll;
 and tests/c/fuzz_fmi3.c, a libFuzzer target (ASan/UBSan) compiled from the sources/ of each FMI 3.0 FMU
 (fsmc, hydraulic_axis and two design FMUs with their arrays), for FUZZ3_SECONDS (default 30) seconds each.
-Missing tools fail under CI and skip elsewhere (tests/c/install_tools.sh).
+Missing tools fail under CI and skip elsewhere (tests/c/install_tools.sh). The programs, the fuzz targets and the
+sanitizer build come from the test build cache (tests/build_cache.py), shared with test_c_robustness.py.
 """
 from __future__ import annotations
 
 import os
 import re
-import shlex
 import shutil
-import sys
 import zipfile
 from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
 
+from build_cache import build_inputs, c_test_sources, cached, key, tool_identity
 from fmu_helpers import ALL_FMU_NAMES
-from test_c_robustness import (BUILD, C_DIR, DIST, FUZZ_MAX_SUBSTEPS, MODELS, OTHER, SANITIZE, SRC, STRICT_C, c_compiler,
-                               clang, compile_c, missing_tool, run, run_fuzzer, tail)
+from test_c_robustness import (C_DIR, DIST, FUZZ_MAX_SUBSTEPS, MODELS, OTHER, SANITIZE, SRC, STRICT_C, c_compiler,
+                               clang, compile_c, compiled, fuzzer_runtime_missing, missing_tool, run, run_fuzzer,
+                               sanitize_build, tail)
 
 MIN_CHECKS = 300
 FUZZ3_SECONDS = int(os.environ.get("FUZZ3_SECONDS", "30"))
@@ -72,16 +73,15 @@ def assert_passed(result, model: str) -> None:
     print(f"{model} FMI 3.0: {summary.group(1)} checks passed")
 
 
-def compile_program(compiler: list[str], exe: Path, extra: list[str], libs: list[str], what: str) -> Path:
-    compile_c([*compiler, *STRICT_C, *extra, f"-I{SRC / 'include'}", str(C_DIR / "fmi3_robustness.c"), "-o",
-               str(exe), *libs], what)
-    return exe
+def compile_program(compiler: list[str], exe_name: str, extra: list[str], libs: list[str], what: str) -> Path:
+    """fmi3_robustness.c compiled (once per sources, compiler and flags: the test build cache)."""
+    return compiled(what, [*compiler, *STRICT_C, *extra, f"-I{SRC / 'include'}", str(C_DIR / "fmi3_robustness.c"),
+                           *libs], exe_name)
 
 
 @pytest.fixture(scope="module")
-def program(tmp_path_factory) -> Path:
-    return compile_program(c_compiler(), tmp_path_factory.mktemp("fmi3_rob") / "fmi3_robustness", ["-O2", "-g"],
-                           ["-ldl", "-lm"], "fmi3_robustness")
+def program() -> Path:
+    return compile_program(c_compiler(), "fmi3_robustness", ["-O2", "-g"], ["-ldl", "-lm"], "fmi3_robustness")
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -92,21 +92,19 @@ def test_fmi3_robustness_normal_build(fmi3_fmus, program, model):
 
 @pytest.fixture(scope="module")
 def sanitized(tmp_path_factory) -> tuple[Path, dict[str, Path]]:
-    """The program with ASan+UBSan and build/sanitize/fmi3/*.so from build_fmu.py --sanitize (same compiler)."""
+    """The program with ASan+UBSan and sanitize/fmi3/*.so of build_fmu.py --sanitize (same compiler; the build that
+    test_c_robustness.py uses, made once: test_c_robustness.sanitize_build)."""
     compiler = c_compiler()
     probe_dir = tmp_path_factory.mktemp("asan3_probe")
     (probe_dir / "main.c").write_text("int main(void) { return 0; }\n")
     probe = run([*compiler, *SANITIZE, str(probe_dir / "main.c"), "-o", str(probe_dir / "main")], "probe_asan3", 60)
     if probe.returncode != 0:
         missing_tool(f"{compiler[0]} cannot link -fsanitize=address,undefined programs: {probe.stderr.strip()}")
-    libs = {model: BUILD / "sanitize" / "fmi3" / f"{model}.so" for model in MODELS}
-    if not all(lib.is_file() for lib in libs.values()):
-        env = dict(os.environ, CC=shlex.join(compiler))
-        result = run([sys.executable, str(SRC.parent / "build_fmu.py"), "--sanitize"], "build_sanitize3", 300,
-                     env=env, cwd=SRC.parent)
-        assert result.returncode == 0, f"build_fmu.py --sanitize failed:\n{result.stdout}{result.stderr}"
-    exe = compile_program(compiler, tmp_path_factory.mktemp("fmi3_rob_asan") / "fmi3_robustness_asan",
-                          [*SANITIZE, "-O1", "-g"], ["-ldl", "-lm"], "fmi3_robustness_asan")
+    libs = {model: sanitize_build(compiler) / "sanitize" / "fmi3" / f"{model}.so" for model in MODELS}
+    for lib in libs.values():
+        assert lib.is_file(), f"build_fmu.py --sanitize did not write {lib}"
+    exe = compile_program(compiler, "fmi3_robustness_asan", [*SANITIZE, "-O1", "-g"], ["-ldl", "-lm"],
+                          "fmi3_robustness_asan")
     return exe, libs
 
 
@@ -131,12 +129,11 @@ def test_fmi3_robustness_valgrind(fmi3_fmus, program, model):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_fmi3_robustness_under_wine(fmi3_fmus, mingw, wine, tmp_path, model):
+def test_fmi3_robustness_under_wine(fmi3_fmus, mingw, wine, model):
     """The same program cross-compiled, against the x86_64-windows DLLs under Wine."""
     if not Path(fmi3_fmus[model]["dll"]).is_file():
         missing_tool(f"{fmu(model)} has no x86_64-windows binary (no MinGW-w64 at build time)")
-    exe = compile_program(mingw, tmp_path / "fmi3_robustness.exe", ["-O2"], ["-static", "-lm"],
-                          f"fmi3_robustness_win64_{model}")
+    exe = compile_program(mingw, "fmi3_robustness.exe", ["-O2"], ["-static", "-lm"], "fmi3_robustness_win64")
     result = wine([exe, *arguments(fmi3_fmus, model, lib="dll")], f"fmi3_robustness_wine_{model}")
     assert_passed(result, model)
 
@@ -150,19 +147,21 @@ FUZZ3_FMUS = tuple(n for n in ("fsmc", "hydraulic_axis", "excavator", "two_input
 def test_fuzz_fmi3(clang, tmp_path, identifier):  # noqa: F811 (clang is a fixture)
     """libFuzzer on the FMI 3.0 glue, the target built from the FMU's own sources/ (core, glue, model, generated
     tables); seeds: the committed FMI 2.0 corpus of the model (fsmc's for the designs) read as FMI 3.0 programs."""
-    src = tmp_path / "sources"
-    with zipfile.ZipFile(fmu(identifier)) as archive:
-        for name in archive.namelist():
-            if name.startswith("sources/"):
-                archive.extract(name, tmp_path)
-    exe = tmp_path / f"fuzz3_{identifier}"
-    c_files = sorted(str(p) for p in src.glob("*.c"))
-    result = run([clang, *STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
-                  f"-DMAX_SUBSTEPS={FUZZ_MAX_SUBSTEPS}", f"-I{src}", f"-I{C_DIR}", str(C_DIR / "fuzz_fmi3.c"), *c_files,
-                  "-lm", "-o", str(exe)], f"compile_fuzz3_{identifier}", 300)
-    if result.returncode != 0 and "libclang_rt" in result.stderr:
-        missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
-    assert result.returncode == 0, f"compiling the FMI 3.0 fuzz target failed:\n{result.stderr}"
+    flags = [*STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
+             f"-DMAX_SUBSTEPS={FUZZ_MAX_SUBSTEPS}"]
+
+    def build(out: Path) -> None:  # the FMU's sources/ next to the target (the FMU is built from build_inputs())
+        src = out / "sources"
+        with zipfile.ZipFile(fmu(identifier)) as archive:
+            for name in archive.namelist():
+                if name.startswith("sources/"):
+                    archive.extract(name, out)
+        c_files = sorted(str(p) for p in src.glob("*.c"))
+        compile_c([clang, *flags, f"-I{src}", f"-I{C_DIR}", str(C_DIR / "fuzz_fmi3.c"), *c_files, "-lm", "-o",
+                   str(out / f"fuzz3_{identifier}")], f"fuzz3_{identifier}", 300, fuzzer_runtime_missing)
+
+    entry = key([*build_inputs(), *c_test_sources()], [tool_identity((clang,)), identifier, *flags])
+    exe = cached(f"fuzz3-{identifier}", entry, build) / f"fuzz3_{identifier}"
     seeds = C_DIR / "corpus" / (identifier if (C_DIR / "corpus" / identifier).is_dir() else "fsmc")
     run_fuzzer(exe, f"fmi3_{identifier}", seeds, FUZZ3_SECONDS, tmp_path)
 

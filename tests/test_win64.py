@@ -30,7 +30,7 @@ from fmpy import read_model_description
 from fmu_helpers import ALL_FMU_NAMES
 
 from test_c_robustness import (BUILD, C_DIR, DIST, MODELS, OTHER, OUT, SRC, STRICT_C, assert_all_checks_passed,
-                               compile_c, missing_tool, run, tail)
+                               compiled, missing_tool, run, tail)
 
 MINGW = os.environ.get("MINGW_CC", "x86_64-w64-mingw32-gcc")
 OBJDUMP = "x86_64-w64-mingw32-objdump"
@@ -196,24 +196,18 @@ def test_container_fmu_carries_win64(unpacked, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def windows_programs(mingw, tmp_path_factory) -> dict[str, Path]:
-    """fmi_robustness.exe and closed_loop.exe, cross-compiled with the project's strict flags, C runtime static."""
-    out = tmp_path_factory.mktemp("win_programs")
-    programs = {}
-    for name, libs in (("fmi_robustness", ["-lpthread", "-lm"]), ("closed_loop", ["-lm"])):
-        exe = out / f"{name}.exe"
-        compile_c([*mingw, *STRICT_C, "-O2", f"-I{SRC / 'include'}", str(C_DIR / f"{name}.c"), "-o", str(exe),
-                   "-static", *libs], f"{name}_win64")
-        programs[name] = exe
-    return programs
+def windows_programs(mingw) -> dict[str, Path]:
+    """fmi_robustness.exe and closed_loop.exe, cross-compiled with the project's strict flags, C runtime static
+    (once per sources and compiler: the test build cache)."""
+    return {name: compiled(f"{name}_win64", [*mingw, *STRICT_C, "-O2", f"-I{SRC / 'include'}", str(C_DIR / f"{name}.c"),
+                                             "-static", *libs], f"{name}.exe")
+            for name, libs in (("fmi_robustness", ["-lpthread", "-lm"]), ("closed_loop", ["-lm"]))}
 
 
 @pytest.fixture(scope="module")
-def closed_loop_linux(tmp_path_factory) -> Path:
-    exe = tmp_path_factory.mktemp("closed_loop") / "closed_loop"
-    compile_c(["gcc", *STRICT_C, "-O2", f"-I{SRC / 'include'}", str(C_DIR / "closed_loop.c"), "-o", str(exe),
-               "-ldl", "-lm"], "closed_loop_linux")
-    return exe
+def closed_loop_linux() -> Path:
+    return compiled("closed_loop_linux", ["gcc", *STRICT_C, "-O2", f"-I{SRC / 'include'}", str(C_DIR / "closed_loop.c"),
+                                          "-ldl", "-lm"], "closed_loop")
 
 
 @pytest.mark.parametrize("model", MODELS)
