@@ -21,11 +21,15 @@ build: setup
 validate: build
 	$(VENV)/bin/fsmc-harness validate
 
-# the tools first: build_fmu.py adds the win64 binaries only when the MinGW-w64 cross compiler is there
+# the tools first: build_fmu.py adds the win64 binaries only when the MinGW-w64 cross compiler is there; then every
+# test, on PYTEST_WORKERS pytest-xdist workers (one per core), in the work units and the order of tests/scheduling.py
+# (docs/testing.md)
+PYTEST_WORKERS ?= auto
+PARALLEL := -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 test: setup
 	bash tests/c/install_tools.sh
 	$(PY) build_fmu.py
-	$(PY) -m pytest
+	$(PY) -m pytest $(PARALLEL)
 
 clean:
 	rm -rf build dist out

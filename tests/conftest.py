@@ -14,6 +14,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from fmu_helpers import ALL_FMU_NAMES, BUILD, DIST, SRC, fmu_path  # noqa: E402
+from build_cache import file_lock  # noqa: E402
+# pytest-xdist work units and their order, the quick set: hooks of tests/scheduling.py (docs/testing.md)
+from scheduling import pytest_collection_modifyitems, pytest_xdist_make_scheduler  # noqa: E402,F401
 
 
 def source_files() -> list[Path]:
@@ -32,15 +35,18 @@ def fmus_are_stale() -> bool:
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    """Build the FMUs once per session if needed, before any test module touches dist/."""
-    if not fmus_are_stale():
-        return
-    import build_fmu
+    """Build the FMUs once per session if needed, before any test module touches dist/. Under pytest-xdist this
+    runs in the controller before the workers start, and again in each worker, which then finds them fresh; the
+    file lock makes a second pytest run in the same checkout wait for the build instead of racing it."""
+    with file_lock(BUILD / ".session_build.lock"):
+        if not fmus_are_stale():
+            return
+        import build_fmu
 
-    try:
-        build_fmu.build(DIST, BUILD)
-    except Exception as exc:  # BuildError, ModelDefinitionError, or a packaging step: stop with the reason
-        raise pytest.UsageError(f"building the FMUs with build_fmu.build() failed: {exc}") from exc
+        try:
+            build_fmu.build(DIST, BUILD)
+        except Exception as exc:  # BuildError, ModelDefinitionError, or a packaging step: stop with the reason
+            raise pytest.UsageError(f"building the FMUs with build_fmu.build() failed: {exc}") from exc
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,109 @@
+"""How the suite is spread over pytest-xdist workers (`make test`: `pytest -n auto --dist loadgroup`), and which
+tests make up the quick set (`make check-quick`: `pytest -m quick`). See docs/testing.md.
+
+Work units. A worker receives whole work units; the unit of a test is, from its node id:
+  * by default its file, so that a module-scoped fixture (a closed loop opened once, a validation run, a rebuild)
+    is set up in one worker only, as --dist loadfile would do;
+  * for the files of SHARED, which share one expensive fixture or one piece of state, one unit for all of them
+    (SHARED_TESTS: the same for single tests of a split file);
+  * for the tests of SPLIT, each test alone: independent, expensive tests whose fixtures are cheap or come from
+    the build cache (tests/build_cache.py), spread over the workers one by one.
+The scheduler below (the pytest_xdist_make_scheduler hook, for --dist loadgroup) groups the node ids so. It does
+not rely on xdist_group marks: pytest-xdist 3.8.0 passes their group to the controller by appending it to the
+node id, which pytest 9.2 no longer lets it change (pytest-xdist issue 1386), so the marks alone would group
+nothing.
+Order. The units are handed out in the order of the collection, and each worker sorts its collection by the
+expected cost of each unit (COST, seconds measured on the 2-core machine), longest first, so that the long ones
+do not start last and the short ones fill the gaps at the end.
+"""
+from __future__ import annotations
+
+import fnmatch
+
+import pytest
+
+#: {file: unit}: files that must run in one worker because they share something expensive or stateful.
+SHARED = {
+    # the session fixture claims_validation (tests/conftest.py): 26 scenario runs and 2 sweeps, once
+    "test_claim_verdicts.py": "claims_validation",
+    "test_acceptance.py": "claims_validation",
+    # one Wine prefix (build/wine) with one wineserver per module: two workers would kill each other's server
+    "test_win64.py": "wine",
+}
+#: {pattern of a test id (file::name)}: the unit of single tests of a file that is otherwise split.
+SHARED_TESTS = {"test_fmi3_robustness.py::test_fmi3_robustness_under_wine*": "wine"}
+#: Files whose tests are distributed one by one.
+SPLIT = ("test_bad_input.py", "test_c_robustness.py", "test_fmi3_robustness.py", "test_design_robustness.py",
+         "test_design_files.py")
+#: Expected seconds per unit (a file, a SHARED unit, or a test id pattern of a split file): the order in which
+#: the units start. Units not listed start after these, in collection order.
+COST = {
+    "test_report.py": 120, "claims_validation": 90, "wine": 60, "test_plant_fmu.py": 50,
+    "test_theorems.py": 45, "test_master_equivalence.py": 45, "test_bench.py": 40, "test_fmi3.py": 35,
+    "test_native.py": 30, "test_distributed.py": 30, "test_study.py": 25, "test_fmi3_designs.py": 20,
+    "test_c_robustness.py::test_robustness_asan_ubsan*": 30, "test_c_robustness.py::test_fuzz*": 20,
+    "test_fmi3_robustness.py::test_fuzz_fmi3*": 20, "test_design_robustness.py::test_fuzz_design*": 20,
+    "test_sensors_robustness.py": 25, "test_c_robustness.py::test_robustness_valgrind*": 10,
+    "test_fmi3_robustness.py::test_fmi3_robustness_valgrind*": 10,
+    "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 10,
+    "test_design_files.py::test_accept_a_design_fmu_against_its_design_file": 20,
+    "test_accept.py": 20, "test_source_rebuild.py": 15,
+}
+
+
+def short_id(nodeid: str) -> str:
+    """'tests/test_x.py::test_y[p]' -> 'test_x.py::test_y[p]' (the file without its folder)."""
+    path, _, rest = nodeid.partition("::")
+    return f"{path.rsplit('/', 1)[-1]}::{rest}"
+
+
+def _match(table: dict, test: str):
+    return next((value for pattern, value in table.items() if fnmatch.fnmatchcase(test, pattern)), None)
+
+
+def unit_of(nodeid: str) -> str:
+    """The work unit of a test, from its node id: SHARED_TESTS, SHARED, else the file unless it is SPLIT (then the
+    test's own id)."""
+    test = short_id(nodeid)
+    name = test.split("::", 1)[0]
+    return _match(SHARED_TESTS, test) or SHARED.get(name) or (test if name in SPLIT else name)
+
+
+def unit_cost(unit: str, nodeids: list[str]) -> float:
+    """COST of a unit: its own entry, or the first pattern that matches the id of one of its tests."""
+    if unit in COST:
+        return COST[unit]
+    return max((_match(COST, short_id(nodeid)) or 0 for nodeid in nodeids), default=0)
+
+
+def order_by_cost(items: list[pytest.Item]) -> None:
+    """Sort the items in place: units by descending COST, each unit's tests together and in collection order."""
+    units: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        units.setdefault(unit_of(item.nodeid), []).append(item)
+    ranked = sorted(enumerate(units.items()),
+                    key=lambda entry: (-unit_cost(entry[1][0], [i.nodeid for i in entry[1][1]]), entry[0]))
+    items[:] = [item for _, (_, members) in ranked for item in members]
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
+    """In an xdist worker: the collection in the order of the units' cost (the scheduler hands units out in the
+    order of the collection the workers report)."""
+    if hasattr(config, "workerinput") and config.getvalue("dist") == "loadgroup":
+        order_by_cost(items)
+
+
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist (requirements.txt); unknown without it
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """The scheduler of --dist loadgroup: xdist's LoadScopeScheduling with the work units of unit_of, handed out in
+    the order of the collection (other --dist modes: xdist's own)."""
+    if config.getvalue("dist") != "loadgroup":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class UnitScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return unit_of(nodeid)
+
+    config.option.loadscopereorder = False  # the workers' collection is already in the order wanted
+    return UnitScheduling(config, log)
