@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from harness.errors import InputError
-from harness.design.summary import summary
-from harness.design.synthesis import load_design
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,6 +20,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
+    from harness.design.summary import summary  # here, not at the top: scipy's import is for this command only
+    from harness.design.synthesis import load_design
+
     design = load_design(args.file)
     at = None
     if args.at is not None:

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import linalg, signal
 
 from harness.errors import InputError
 from harness.inputs.schema import load_toml
@@ -175,6 +174,8 @@ def controllable(A: np.ndarray, B: np.ndarray) -> tuple[bool, float]:
 def _place(A11: np.ndarray, A12: np.ndarray, poles: np.ndarray) -> np.ndarray:
     """F with eig(A11 - A12 F) = poles. scipy's place_poles (robust, KNV0) where it applies; for a pole repeated
     more often than rank(A12), Ackermann's formula on a single combined input A12 g (g seeded, generic)."""
+    from scipy import signal  # here, not at the top: a second of import that reading a design file does not need
+
     k = A11.shape[0]
     try:
         return signal.place_poles(A11, A12, poles, method="KNV0").gain_matrix

@@ -21,7 +21,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import qmc
 
 from harness.study import rule
 
@@ -85,6 +84,8 @@ def slope(params: dict[str, float | int]) -> float:
 def sample(variant: Variant, points: int, seed: int) -> list[dict[str, float]]:
     """`points` design points of the variant: a scrambled Latin hypercube (scipy.stats.qmc.LatinHypercube, seeded,
     one stream per variant) over its factors, mapped log-uniformly onto RANGES."""
+    from scipy.stats import qmc  # here, not at the top: the command line imports this module for its VARIANTS
+
     if points < 1:
         return []
     dims = len(variant.factors)
