@@ -154,17 +154,37 @@ def test_unreadable_fmu(tmp_path: Path, defect: str) -> None:
 
 def test_missing_fmu_is_rebuilt_with_a_note(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                             capsys: pytest.CaptureFixture[str]) -> None:
-    """In the checkout's dist/ a missing FMU is built (saying so on stderr); elsewhere it is bad input."""
+    """In the checkout's dist/ a missing FMU is built (saying so on stderr); elsewhere it is bad input.
+
+    ensure_fmus calls build_fmu.build(dist, <checkout>/build): the full build (every model and design, both FMI
+    versions, linux64 and win64) that `python build_fmu.py` makes before the suite and tests/conftest.py checks.
+    Here the call is recorded (its arguments are asserted) and carried out for those of the two FMUs that
+    ensure_fmus needs that are missing, linux64 only, in a scratch build folder: the note, the FMUs written where
+    they were missing, the rebuild of one missing FMU and the bad input elsewhere are proved as before, without two
+    more full builds (and without writing the checkout's build/ while other tests read it)."""
+    import build_fmu
+
+    full_build, calls = build_fmu.build, []
+
+    def build_for_ensure_fmus(dist: Path, build_dir: Path, **options) -> list[Path]:
+        calls.append((dist, build_dir, options))
+        missing = tuple(m for m in ("fsmc", "hydraulic_axis") if not (dist / f"{m}.fmu").is_file())
+        return full_build(dist, tmp_path / "build", models=missing, designs=[])
+
+    monkeypatch.setattr(build_fmu, "build", build_for_ensure_fmus)
+    monkeypatch.setattr(build_fmu, "platforms", lambda log=None: [build_fmu.linux64()])
     dist = tmp_path / "dist"
     monkeypatch.setattr(paths, "DEFAULT_DIST", dist)
     monkeypatch.delenv(paths.DIST_ENV, raising=False)
     assert cli.ensure_fmus(dist) == dist
+    assert calls == [(dist, paths.ROOT / "build", {})]
     err = capsys.readouterr().err
     assert err.startswith("note: dist/fsmc.fmu, dist/hydraulic_axis.fmu missing: building") and err.count("\n") == 1
     assert (dist / "fsmc.fmu").is_file() and (dist / "hydraulic_axis.fmu").is_file()
     (dist / "fsmc.fmu").unlink()
     cli.ensure_fmus(dist)
     assert "note: dist/fsmc.fmu missing" in capsys.readouterr().err and (dist / "fsmc.fmu").is_file()
+    assert len(calls) == 2
     other = tmp_path / "other"
     other.mkdir()
     with pytest.raises(cli.InputError, match="FMU not found"):
