@@ -7,10 +7,22 @@ from pathlib import Path
 
 import pytest
 
+from harness.bench import batches, timing
 from harness.bench.timing import JSON_KEYS, NATIVE_KEYS, alternated, loop_ratios, run_bench
 
 
-def test_bench_writes_exactly_the_json_keys(tmp_path: Path, capsys) -> None:
+def test_bench_writes_exactly_the_json_keys(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every figure of `bench` is measured and written under its key, and the printed and stored ratios follow one
+    convention. No speed is asserted, so each figure runs on less work than `bench` gives it (simulations of 1 s
+    instead of 10 s, 20 batch runs instead of 200, one SSP run per core instead of 3, a Dask batch of 40 runs in
+    chunks of 10 instead of 2000 in chunks of 100, still more chunks than workers): the same code paths, each
+    sampler and each round of the alternation still run, and every assertion below is the one of the full run."""
+    monkeypatch.setattr(timing, "DURATION", 1.0)
+    monkeypatch.setattr(batches, "LOOP_SECONDS", 1.0)
+    monkeypatch.setattr(batches, "BATCH_RUNS", 20)
+    monkeypatch.setattr(batches, "SSP_RUNS_PER_CORE", 1)
+    monkeypatch.setattr(batches, "DASK_RUNS", 40)
+    monkeypatch.setattr(batches, "CHUNK", 10)
     path = tmp_path / "bench.json"
     run_bench(path, repeats=1, with_validate=False)
     data = json.loads(path.read_text())
