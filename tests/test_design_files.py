@@ -5,6 +5,7 @@ A bad design file gives one line on stderr naming the file and the key, exit cod
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -239,8 +240,10 @@ def test_accept_a_design_fmu_against_its_design_file(tmp_path: Path) -> None:
     bad.write_text(text.replace(f"B = {b}", f"B = {changed}") if f"B = {b}" in text else text, encoding="utf-8")
     assert bad.read_text() != text, "the B line of two_input.toml was not found"
     dist = tmp_path / "dist"
+    # linux64 only (no cross compiler named): accept runs the FMUs here, their win64 DLLs would not be used
     subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--design", str(bad), "--dist", str(dist),
-                    "--build-dir", str(tmp_path / "build")], check=True, capture_output=True)
+                    "--build-dir", str(tmp_path / "build")], check=True, capture_output=True,
+                   env=dict(os.environ, MINGW_CC="/nonexistent/x86_64-w64-mingw32-gcc"))
     fail = subprocess.run([sys.executable, "-m", "harness", "accept", "--controller", str(dist / "two_input.fmu"),
                            "--plant", str(dist / "two_input_plant.fmu"),
                            "--design", str(ROOT / "designs" / "two_input.toml")], capture_output=True, text=True,
