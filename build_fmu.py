@@ -33,6 +33,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -305,13 +306,20 @@ def build(dist: Path, build_dir: Path, sanitize: bool = False, designs: list[Pat
     for design_file in shipped_designs() if designs is None else designs:
         jobs += design_models(Path(design_file))
     targets = None if sanitize else platforms()
-    products = []
-    for model_name, gen_name, sizes, overrides in jobs:
+
+    def build_job(job: tuple[str, str, dict | None, dict | None]) -> list[Path]:
+        model_name, gen_name, sizes, overrides = job
         model_toml, sources = model_inputs(model_name, sizes)
         if sanitize:
-            products += build_sanitized(model_toml, sources, build_dir, sizes, overrides, gen_name)
-        else:
-            products += build_model(model_toml, sources, dist, build_dir, targets, sizes, overrides, gen_name)
+            return build_sanitized(model_toml, sources, build_dir, sizes, overrides, gen_name)
+        return build_model(model_toml, sources, dist, build_dir, targets, sizes, overrides, gen_name)
+
+    # one model or design per thread, as many as cores: each writes only its own gen/, lib/ and dist/ files, and the
+    # compilers run in parallel; the products are listed in the order of the jobs, whatever order they finish in
+    products = []
+    with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+        for built in pool.map(build_job, jobs):
+            products += built
     # the closed loop as SSP and container FMU (FMI 2.0; loaded by path), once both of its FMUs are in dist
     if not sanitize and "fsmc" in models and fmu_path(dist, "hydraulic_axis", 2).is_file():
         loop = __import__("runpy").run_path(str(SRC / "loop_packaging.py"))
