@@ -193,6 +193,21 @@ class FMUInstance:
         return [m for m in self.messages if m.status >= FMI2_ERROR]
 
 
+#: free_motion_fine (1.5 s at 10 us: 150,000 steps of the Python master) is run for FINE_SECONDS by the tests that
+#: compare two runs of it step by step (bit for bit): every controller and law has reached the surface, slid and
+#: settled by 0.71 s (settling times 0.59 s to 0.71 s, reaching 0.1 ms to 8 ms), so the shorter run still passes
+#: through every phase of the step and ends in its steady state; the full 1.5 s run stays in validate.
+FINE_SECONDS = 1.0
+
+
+def shortened(scenario):
+    """The scenario as the step-by-step comparisons run it: free_motion_fine cut to FINE_SECONDS, others as
+    they are."""
+    import dataclasses
+
+    return dataclasses.replace(scenario, duration=FINE_SECONDS) if scenario.name == "free_motion_fine" else scenario
+
+
 def load_packaging() -> "ModuleType":
     """fmu_src/loop_packaging.py (the SSP and container builders), loaded by path under its own module name."""
     import importlib.util

@@ -22,7 +22,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from lxml import etree
 
-from fmu_helpers import ALL_FMU_NAMES, DESIGN_FMU_NAMES, DIST, FMU_NAMES, ROOT
+from fmu_helpers import ALL_FMU_NAMES, DESIGN_FMU_NAMES, DIST, FMU_NAMES, ROOT, shortened
 
 from harness.simulation.fmu import FMI_VERSION_ENV, use_fmi_version
 from harness.simulation.excavator import run_scenario
@@ -174,11 +174,12 @@ def test_simulate_fmu_gives_the_fmi2_results(name: str) -> None:
 @pytest.mark.parametrize("controller", ["smc", "fsmc"])
 def test_harness_paper_scenarios_bit_identical(fmi_env, scenario: str, controller: str) -> None:
     """Every paper scenario of the harness, both controllers, on dist/fmi3/ (the --fmi 3 path): every column of the
-    recorded run equals the FMI 2.0 run bit for bit."""
+    recorded run equals the FMI 2.0 run bit for bit (free_motion_fine for 1 s, through its settling:
+    fmu_helpers.shortened)."""
     frames = []
     for version in (2, 3):
         use_fmi_version(version)
-        result = run_scenario(load_scenario(scenario), controller)
+        result = run_scenario(shortened(load_scenario(scenario)), controller)
         assert result.complete, result.error
         frames.append(result.frame)
     assert list(frames[0].columns) == list(frames[1].columns)

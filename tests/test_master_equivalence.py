@@ -22,6 +22,8 @@ from harness.simulation.fmu import FIRST_FAILING_STATUS, Fmu
 from harness.simulation.excavator import DIST, ClosedLoop, RunResult
 from harness.inputs.scenarios import SIMULATION_SCENARIOS, Scenario, load_scenario
 
+from fmu_helpers import shortened
+
 CONTROLLERS = {"smc": 0, "fsmc": 1}
 PLANT_OUT = ("x", "v", "a", "p_L")
 CONTROLLER_IN = ("x_ref", "v_ref", "a_ref", "x", "v", "a")
@@ -154,8 +156,9 @@ def loops():
 @pytest.mark.parametrize("controller", ["smc", "fsmc"])
 @pytest.mark.parametrize("name", SIMULATION_SCENARIOS)  # the two-FMU loop the frozen copy runs
 def test_engine_equals_frozen_loop_bit_for_bit(loops, name: str, controller: str, params: str) -> None:
+    """free_motion_fine for 1 s, through its settling (fmu_helpers.shortened)."""
     frozen, current = loops
-    scenario = load_scenario(name)
+    scenario = shortened(load_scenario(name))
     old = frozen.run(scenario, controller, controller_params=PARAMETERS[params])
     new = current.run(scenario, controller, controller_params=PARAMETERS[params])
     assert old.complete and new.complete and new.error is None

@@ -13,6 +13,8 @@ from harness.simulation.native_plan import build_plan
 from harness.inputs.scenarios import PAPER_SCENARIOS, load_scenario
 from harness.simulation.excavator import CONTROLLER, scenario_signals
 
+from fmu_helpers import shortened
+
 B_HAT = 206294.3672391279
 LAWS = {"literal": {}, "boundary_layer": {"phi_bl": 50.0, "sigma_phi": 50 * B_HAT}}
 #: u_hf_power_fraction is computed in C by direct DFT + Parseval, not by numpy's FFT: equal to rounding only.
@@ -29,7 +31,9 @@ def loop():
 @pytest.mark.parametrize("controller", ["smc", "fsmc"])
 @pytest.mark.parametrize("name", PAPER_SCENARIOS)
 def test_native_reproduces_python_master_bit_for_bit(loop, name, controller, law):
-    scenario = load_scenario(name)
+    """Traces bit for bit and the same metrics; free_motion_fine for 1 s (fmu_helpers.shortened: it has settled
+    by then, which is asserted)."""
+    scenario = shortened(load_scenario(name))
     reference = loop.run(scenario, controller, {}, LAWS[law])
     table = run_batch(scenario, controller, [{"controller": LAWS[law]}], traces=True)
     row = table.iloc[0]
@@ -40,6 +44,7 @@ def test_native_reproduces_python_master_bit_for_bit(loop, name, controller, law
     for column in trace.columns:
         assert (trace[column].to_numpy() == reference.frame[column].to_numpy()).all(), column
     expected = compute_metrics(reference.frame)
+    assert expected["settling_time"] < scenario.duration or name != "free_motion_fine", "the shortened run must settle"
     for metric in METRICS:
         if metric == "u_hf_power_fraction":
             assert abs(row[metric] - expected[metric]) <= HF_ABS_TOLERANCE
