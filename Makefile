@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup build validate test clean
+.PHONY: setup build validate test check-quick clean
 
 setup: $(VENV)/.installed
 
@@ -30,6 +30,11 @@ test: setup
 	bash tests/c/install_tools.sh
 	$(PY) build_fmu.py
 	$(PY) -m pytest $(PARALLEL)
+
+# the edit-test loop: the unit tests and one closed loop per FMU (the `quick` marker, tests/scheduling.py), under two
+# minutes; the FMUs are rebuilt first only if a source is newer (tests/conftest.py)
+check-quick: setup
+	$(PY) -m pytest -m quick $(PARALLEL)
 
 clean:
 	rm -rf build dist out

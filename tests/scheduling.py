@@ -1,5 +1,5 @@
 """How the suite is spread over pytest-xdist workers (`make test`: `pytest -n auto --dist loadgroup`), and which
-tests make up the quick set (`make check-quick`: `pytest -m quick`). See docs/testing.md.
+tests make up the quick set (`make check-quick`: `pytest -m quick`, QUICK below). See docs/testing.md.
 
 Work units. A worker receives whole work units; the unit of a test is, from its node id:
   * by default its file, so that a module-scoped fixture (a closed loop opened once, a validation run, a rebuild)
@@ -51,6 +51,22 @@ COST = {
 }
 
 
+#: The quick set (`make check-quick`, `pytest -m quick`): the unit tests of the harness and the FMUs, and one closed
+#: loop of each FMU (controller and plant: the excavator loop from its SSD, test_master_system; the sensor block:
+#: the experiment loop; each design's controller and plant: its scenario; FMI 3.0: the free-motion step on both
+#: FMI versions). Patterns of test ids (file::name); the marker `quick` is given here, at collection.
+QUICK = (
+    "test_compare.py::*", "test_metrics.py::*", "test_results.py::*", "test_progress.py::*", "test_claims.py::*",
+    "test_claims_render.py::*", "test_schema_docs.py::*", "test_master.py::*", "test_master_designs.py::*",
+    "test_substep_floor.py::*", "test_quotes.py::*", "test_layout.py::*", "test_digitized_import.py::*",
+    "test_reference_data.py::*", "test_fsmc_fmu.py::*", "test_sensors_fmu.py::*", "test_fmu_state.py::*",
+    "test_valve_stage.py::*", "test_design_fmus.py::*", "test_master_system.py::*", "test_experiment_loop.py::*",
+    "test_design_scenarios.py::*", "test_plant_fmu.py::test_initial_state_balances_static_load*",
+    "test_plant_fmu.py::test_output_a_*", "test_plant_fmu.py::test_end_stop*", "test_plant_fmu.py::test_model_*",
+    "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]",
+)
+
+
 def short_id(nodeid: str) -> str:
     """'tests/test_x.py::test_y[p]' -> 'test_x.py::test_y[p]' (the file without its folder)."""
     path, _, rest = nodeid.partition("::")
@@ -86,9 +102,13 @@ def order_by_cost(items: list[pytest.Item]) -> None:
     items[:] = [item for _, (_, members) in ranked for item in members]
 
 
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by marker
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
-    """In an xdist worker: the collection in the order of the units' cost (the scheduler hands units out in the
-    order of the collection the workers report)."""
+    """The marker `quick` on the tests of QUICK; in an xdist worker, the collection in the order of the units' cost
+    (the scheduler hands units out in the order of the collection the workers report)."""
+    for item in items:
+        if any(fnmatch.fnmatchcase(short_id(item.nodeid), pattern) for pattern in QUICK):
+            item.add_marker(pytest.mark.quick)
     if hasattr(config, "workerinput") and config.getvalue("dist") == "loadgroup":
         order_by_cost(items)
 
