@@ -9,7 +9,12 @@ Runs the C programs of tests/c/:
     the sanitizer and valgrind runs use --quick: every check, but the plant's input grid without the stiff
     combinations (long steps resting on an end stop with a large |u|, seconds of CPU each);
   * fuzz_fmi.c, a libFuzzer target per FMU (clang), first on tests/c/regressions/<model>/, then for FUZZ_SECONDS
-    (default 60) seconds from the seed corpus tests/c/corpus/<model>/.
+    (default 10) seconds from the seed corpus tests/c/corpus/<model>/ and the grown corpus
+    tests/c/corpus/grown/<model>.zip.
+    The grown corpus holds the inputs of a longer run (120 s; see tests/c/README.md) that together cover every
+    edge it reached: libFuzzer first runs all of them, so the 10 s run starts at the coverage that the 60 s run
+    from the five seeds ended at, or beyond (fsmc 720 edges at the start vs 718 at the end of the 60 s run,
+    hydraulic_axis 790 vs 771), and then fuzzes from there; docs/testing.md has the numbers for every target.
 
 The tools come from tests/c/install_tools.sh. A missing tool fails the test under CI (CI=true) and skips it
 elsewhere. Logs go to build/c_tests/. Every program, fuzz target and the sanitizer build is built once per sources
@@ -44,7 +49,7 @@ MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
 # The second FMU of each run, for the cross-FMU checks (foreign instances, states and GUIDs).
 OTHER = {"fsmc": "hydraulic_axis", "hydraulic_axis": "fsmc", "axis_sensors": "fsmc"}
 IN_CI = os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
-FUZZ_SECONDS = int(os.environ.get("FUZZ_SECONDS", "60"))
+FUZZ_SECONDS = int(os.environ.get("FUZZ_SECONDS", "10"))
 STRICT_C = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
 # The plant's work limit per communication step, lowered in the fuzz build so that every input runs in milliseconds.

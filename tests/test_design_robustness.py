@@ -3,7 +3,10 @@ model through its generated variable table): the excavator design's controller a
 controller and plant of a two-input design (n = 4, m = 2) made here, so that every matrix loop runs with m > 1.
 
 The seed corpus is the fsmc one: its programs of FMI calls pick value references through the model's own table,
-so they are valid starting points for any model. FUZZ_SECONDS / 2 seconds per model (at least 15).
+so they are valid starting points for any model; with them, each target's grown corpus
+tests/c/corpus/grown/<identifier>.zip (a 60 s run's inputs that cover every edge it reached, so that the short run
+starts at the coverage the former 30 s run ended at: docs/testing.md). FUZZ_SECONDS / 2 seconds per model (at least
+5).
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ from build_cache import build_inputs, cached, key
 from test_c_robustness import C_DIR, SRC, STRICT_C, clang, compiled, fuzzer_runtime_missing, run_fuzzer  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
-SECONDS = max(15, int(os.environ.get("FUZZ_SECONDS", "60")) // 2)
+SECONDS = max(5, int(os.environ.get("FUZZ_SECONDS", "10")) // 2)
 TWO_INPUT = """
 [design]
 name = "fuzz_two_input"

@@ -5,7 +5,9 @@ fmi_robustness.c) against each dist/fmi3/<id>.fmu library, built with -std=c99 -
   * under valgrind --error-exitcode=1 --leak-check=full;
   * cross-compiled, under Wine against binaries/x86_64-windows/<id>.dll;
 and tests/c/fuzz_fmi3.c, a libFuzzer target (ASan/UBSan) compiled from the sources/ of each FMI 3.0 FMU
-(fsmc, hydraulic_axis and two design FMUs with their arrays), for FUZZ3_SECONDS (default 30) seconds each.
+(fsmc, hydraulic_axis and two design FMUs with their arrays), for FUZZ3_SECONDS (default 5) seconds each, from the
+seed corpus and the target's grown corpus tests/c/corpus/grown/fmi3_<id>.zip (a 60 s run's inputs that cover
+every edge it reached: the short run starts at the coverage that the former 30 s run ended at, docs/testing.md).
 Missing tools fail under CI and skip elsewhere (tests/c/install_tools.sh). The programs, the fuzz targets and the
 sanitizer build come from the test build cache (tests/build_cache.py), shared with test_c_robustness.py.
 """
@@ -27,7 +29,7 @@ from test_c_robustness import (C_DIR, DIST, FUZZ_MAX_SUBSTEPS, MODELS, OTHER, SA
                                sanitize_build, tail)
 
 MIN_CHECKS = 300
-FUZZ3_SECONDS = int(os.environ.get("FUZZ3_SECONDS", "30"))
+FUZZ3_SECONDS = int(os.environ.get("FUZZ3_SECONDS", "5"))
 
 
 def fmu(model: str) -> Path:

@@ -4,8 +4,11 @@ The generic fuzz target tests/c/fuzz_fmi.c drives any model through its generate
 with hostile values, states, serialized buffers), linked directly with the sensor model: the same run as the design
 FMUs get (test_design_robustness.py). Besides crashes and sanitizer findings it aborts when a non-OK status goes
 unlogged, a NaN/Inf leaves fmi2GetReal with fmi2OK, fmi2DoStep allocates, or a serialized state does not round-trip.
-FUZZ_SECONDS / 2 seconds (at least 15). Every input of the corpus that run grew is then replayed through a plain
-(uninstrumented) build of the same target under valgrind's memcheck (tests/c/replay_inputs.c).
+FUZZ_SECONDS / 2 seconds (at least 5), from the fsmc seeds and the grown corpus
+tests/c/corpus/grown/linked_axis_sensors.zip (test_design_robustness.fuzz_linked_model). Every input of the corpus
+that run grew, and every input of the grown corpus (the inputs of a long run that cover every edge it reached), is
+then replayed through a plain (uninstrumented) build of the same target under valgrind's memcheck
+(tests/c/replay_inputs.c).
 """
 from __future__ import annotations
 
@@ -30,6 +33,8 @@ def test_fuzz_axis_sensors_and_replay_under_valgrind(clang, tmp_path: Path) -> N
         missing_tool("valgrind is not installed")
     corpus = sorted(p for p in (tmp_path / "corpus").iterdir() if p.is_file())
     assert len(corpus) > 50, f"the fuzz run grew only {len(corpus)} inputs"
+    grown = tmp_path / "grown"  # extracted by run_fuzzer
+    corpus += sorted(p for p in grown.iterdir() if p.is_file()) if grown.is_dir() else []
     command = [*c_compiler(), *STRICT_C, "-O1", "-g", f"-I{SRC / 'include'}", f"-I{SRC / 'common'}", f"-I{gen}",
                f"-I{C_DIR}", str(C_DIR / "replay_inputs.c"), str(C_DIR / "fuzz_fmi.c"),
                str(SRC / "common" / "fmu_core.c"), str(SRC / "common" / "fmu_glue.c"), str(SRC / "common" / "linalg.c"),
