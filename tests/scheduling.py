@@ -4,8 +4,8 @@ tests make up the quick set (`make check-quick`: `pytest -m quick`, QUICK below)
 Work units. A worker receives whole work units; the unit of a test is, from its node id:
   * by default its file, so that a module-scoped fixture (a closed loop opened once, a validation run, a rebuild)
     is set up in one worker only, as --dist loadfile would do;
-  * for the files of SHARED, which share one expensive fixture or one piece of state, one unit for all of them
-    (SHARED_TESTS: the same for single tests of a split file);
+  * for the files of SHARED, which share one expensive fixture or one piece of state, one unit for all of them,
+    and for the tests of SHARED_TESTS (every test that runs Wine), one unit each entry names;
   * for the tests of SPLIT, each test alone: independent, expensive tests whose fixtures are cheap or come from
     the build cache (tests/build_cache.py), spread over the workers one by one.
 The scheduler below (the pytest_xdist_make_scheduler hook, for --dist loadgroup) groups the node ids so. It does
@@ -27,27 +27,32 @@ SHARED = {
     # the session fixture claims_validation (tests/conftest.py): 26 scenario runs and 2 sweeps, once
     "test_claim_verdicts.py": "claims_validation",
     "test_acceptance.py": "claims_validation",
-    # one Wine prefix (build/wine) with one wineserver per module: two workers would kill each other's server
-    "test_win64.py": "wine",
 }
-#: {pattern of a test id (file::name)}: the unit of single tests of a file that is otherwise split.
-SHARED_TESTS = {"test_fmi3_robustness.py::test_fmi3_robustness_under_wine*": "wine"}
+#: {pattern of a test id (file::name)}: units of single tests. Every test that runs Wine: one prefix (build/wine)
+#: with one wineserver per module, which two workers would kill under each other.
+SHARED_TESTS = {
+    "test_win64.py::test_robustness_program_under_wine*": "wine",
+    "test_win64.py::test_closed_loop_under_wine*": "wine",
+    "test_fmi3_robustness.py::test_fmi3_robustness_under_wine*": "wine",
+}
 #: Files whose tests are distributed one by one.
 SPLIT = ("test_bad_input.py", "test_c_robustness.py", "test_fmi3_robustness.py", "test_design_robustness.py",
          "test_design_files.py")
-#: Expected seconds per unit (a file, a SHARED unit, or a test id pattern of a split file): the order in which
-#: the units start. Units not listed start after these, in collection order.
+#: Expected seconds per unit (a file, a SHARED unit, or a test id pattern of a split file), measured on the
+#: loaded 2-core machine: the order in which the units start. Units not listed start after these, in collection
+#: order.
 COST = {
-    "test_report.py": 120, "claims_validation": 90, "wine": 60, "test_plant_fmu.py": 50,
-    "test_theorems.py": 45, "test_master_equivalence.py": 45, "test_bench.py": 40, "test_fmi3.py": 35,
-    "test_native.py": 30, "test_distributed.py": 30, "test_study.py": 25, "test_fmi3_designs.py": 20,
-    "test_c_robustness.py::test_robustness_asan_ubsan*": 30, "test_c_robustness.py::test_fuzz*": 20,
-    "test_fmi3_robustness.py::test_fuzz_fmi3*": 20, "test_design_robustness.py::test_fuzz_design*": 20,
-    "test_sensors_robustness.py": 25, "test_c_robustness.py::test_robustness_valgrind*": 10,
-    "test_fmi3_robustness.py::test_fmi3_robustness_valgrind*": 10,
-    "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 10,
-    "test_design_files.py::test_accept_a_design_fmu_against_its_design_file": 20,
-    "test_accept.py": 20, "test_source_rebuild.py": 15,
+    "test_report.py": 110, "test_plant_fmu.py": 70, "test_theorems.py": 60, "claims_validation": 50,
+    "test_fmi3.py": 50, "wine": 50, "test_design_files.py::test_accept_a_design_fmu_against_its_design_file": 45,
+    "test_bench.py": 45, "test_design_files.py::test_design_builds_both_fmus": 40, "test_win64.py": 40,
+    "test_study.py": 40, "test_distributed.py": 40, "test_fmi3_designs.py": 40, "test_accept.py": 40,
+    "test_master_equivalence.py": 35, "test_native.py": 25, "test_c_robustness.py::test_robustness_asan_ubsan*": 25,
+    "test_ssp_container.py": 20, "test_sensors_robustness.py": 20, "test_cli.py": 20, "test_build.py": 20,
+    "test_study_rule.py": 20, "test_c_robustness.py::test_fuzz*": 15, "test_source_rebuild.py": 15,
+    "test_design_files.py::test_design_command": 15, "test_c_robustness.py::test_robustness_valgrind*": 10,
+    "test_fmi3_robustness.py::test_fmi3_robustness_valgrind*": 10, "test_fmi3_robustness.py::test_fuzz_fmi3*": 8,
+    "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 8, "test_design_robustness.py::test_fuzz_design*": 8,
+    "test_bad_input.py::test_missing_fmu_is_rebuilt_with_a_note": 15, "test_design_oracle.py": 10,
 }
 
 
