@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup build validate test clean
+.PHONY: setup build validate test check-quick clean
 
 setup: $(VENV)/.installed
 
@@ -21,11 +21,20 @@ build: setup
 validate: build
 	$(VENV)/bin/fsmc-harness validate
 
-# the tools first: build_fmu.py adds the win64 binaries only when the MinGW-w64 cross compiler is there
+# the tools first: build_fmu.py adds the win64 binaries only when the MinGW-w64 cross compiler is there; then every
+# test, on PYTEST_WORKERS pytest-xdist workers (one per core), in the work units and the order of tests/scheduling.py
+# (docs/testing.md)
+PYTEST_WORKERS ?= auto
+PARALLEL := -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 test: setup
 	bash tests/c/install_tools.sh
 	$(PY) build_fmu.py
-	$(PY) -m pytest
+	$(PY) -m pytest $(PARALLEL)
+
+# the edit-test loop: the unit tests and one closed loop per FMU (the `quick` marker, tests/scheduling.py), under two
+# minutes; the FMUs are rebuilt first only if a source is newer (tests/conftest.py)
+check-quick: setup
+	$(PY) -m pytest -m quick $(PARALLEL)
 
 clean:
 	rm -rf build .build dist out *.egg-info

@@ -17,6 +17,7 @@ skipped and builds linux64 only.
                                         # dist/fmi3/, then the SSP and the container
     python build_fmu.py --design designs/NAME.toml   # one design: dist/NAME.fmu, dist/NAME_plant.fmu (+ fmi3/)
     python build_fmu.py --sanitize      # ASan + UBSan instrumented linux64 libraries into .build/sanitize/ (tests)
+    python build_fmu.py --model fsmc    # one model of fmu_src/ (repeatable; with --design: those too)
 
 Intermediate files (generated sources, the libraries, the native batch runner) go to --build-dir, by default
 harness.paths.build_dir(): .build/ of the checkout (never build/, which is setuptools' own: a `pip install .` of a
@@ -36,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -308,14 +310,22 @@ def build(dist: Path, build_dir: Path, sanitize: bool = False, designs: list[Pat
     for design_file in shipped_designs() if designs is None else designs:
         jobs += design_models(Path(design_file))
     targets = None if sanitize else platforms()
-    products = []
-    for model_name, gen_name, sizes, overrides in jobs:
+
+    def build_job(job: tuple[str, str, dict | None, dict | None]) -> list[Path]:
+        model_name, gen_name, sizes, overrides = job
         model_toml, sources = model_inputs(model_name, sizes)
         if sanitize:
-            products += build_sanitized(model_toml, sources, build_dir, sizes, overrides, gen_name)
-        else:
-            products += build_model(model_toml, sources, dist, build_dir, targets, sizes, overrides, gen_name)
-    if not sanitize and "fsmc" in models:  # the closed loop as SSP and container FMU (FMI 2.0); loaded by path
+            return build_sanitized(model_toml, sources, build_dir, sizes, overrides, gen_name)
+        return build_model(model_toml, sources, dist, build_dir, targets, sizes, overrides, gen_name)
+
+    # one model or design per thread, as many as cores: each writes only its own gen/, lib/ and dist/ files, and the
+    # compilers run in parallel; the products are listed in the order of the jobs, whatever order they finish in
+    products = []
+    with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+        for built in pool.map(build_job, jobs):
+            products += built
+    # the closed loop as SSP and container FMU (FMI 2.0; loaded by path), once both of its FMUs are in dist
+    if not sanitize and "fsmc" in models and fmu_path(dist, "hydraulic_axis", 2).is_file():
         loop = __import__("runpy").run_path(str(SRC / "loop_packaging.py"))
         products += [loop["build_ssp"](dist), loop["build_container"](dist)]
         products.append(build_runner(find_compiler(), build_dir / "lib" / "batch_runner.so"))
@@ -331,6 +341,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--design", action="append", metavar="FILE",
                         help="build only the controller and plant FMUs of this design file (a path, or the name of "
                              "a design in designs/; repeatable)")
+    parser.add_argument("--model", action="append", choices=MODELS,
+                        help="build only this model of fmu_src/ (repeatable; with --design, those designs too)")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     from harness import paths
@@ -338,9 +350,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         build_dir = args.build_dir if args.build_dir is not None else paths.build_dir()
-        if args.design:
-            args.design = [paths.input_file(d, DESIGNS, "design") for d in args.design]
-            products = build(args.dist, build_dir, sanitize=args.sanitize, designs=args.design, models=())
+        if args.design or args.model:
+            args.design = [paths.input_file(d, DESIGNS, "design") for d in args.design or []]
+            products = build(args.dist, build_dir, sanitize=args.sanitize, designs=args.design,
+                             models=tuple(args.model or ()))
         else:
             products = build(args.dist, build_dir, sanitize=args.sanitize)
     except (BuildError, ModelDefinitionError, InputError) as exc:

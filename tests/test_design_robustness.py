@@ -3,9 +3,10 @@ model through its generated variable table): the excavator design's controller a
 controller and plant of a two-input design (n = 4, m = 2) made here, so that every matrix loop runs with m > 1.
 
 The seed corpus is the fsmc one: its programs of FMI calls pick value references through the model's own table,
-so they are valid starting points for any model. A fixed number of inputs per model (FUZZ_RUNS of
-test_c_robustness.py, about the 30 s each model had before) with a fixed -seed; a crash is dumped in hex in the
-failure message.
+so they are valid starting points for any model; with them, each target's grown corpus
+tests/c/corpus/grown/<identifier>.zip (a 60 s run's inputs that cover every edge it reached, so that the short run
+starts at the coverage the former 30 s run ended at: docs/testing.md). FUZZ_RUNS[<name>] inputs
+per model (test_c_robustness.py: about 5 s here) with a fixed -seed; a crash is dumped in hex in the failure message.
 """
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ from pathlib import Path
 import pytest
 
 import build_fmu
-from test_c_robustness import C_DIR, SRC, STRICT_C, clang, missing_tool, run, run_fuzzer  # noqa: F401 (fixture)
+from build_cache import build_inputs, cached, key
+from test_c_robustness import C_DIR, SRC, STRICT_C, clang, compiled, fuzzer_runtime_missing, run_fuzzer  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO_INPUT = """
@@ -58,8 +60,19 @@ def _targets(tmp: Path) -> dict[str, tuple[str, Path]]:
 
 
 @pytest.fixture(scope="module")
-def targets(tmp_path_factory) -> dict[str, tuple[str, Path]]:
-    return _targets(tmp_path_factory.mktemp("design_fuzz"))
+def targets() -> dict[str, tuple[str, Path]]:
+    """The generated headers, made once per sources in the test build cache (a fixed folder, so that the fuzz
+    targets compiled against them are cached too)."""
+    folder = cached("design-fuzz-gen", key(build_inputs(), [TWO_INPUT]), _targets)
+    return _targets_in(folder)
+
+
+def _targets_in(folder: Path) -> dict[str, tuple[str, Path]]:
+    """_targets' mapping for a folder that _targets has filled."""
+    design_file = folder / "fuzz_two_input.toml"
+    return {identifier: (template, folder / "gen" / identifier)
+            for path in (ROOT / "designs" / "excavator.toml", design_file)
+            for template, identifier, _, _ in build_fmu.design_models(path)}
 
 
 @pytest.mark.parametrize("identifier", ["excavator", "excavator_plant", "fuzz_two_input", "fuzz_two_input_plant"])
@@ -69,18 +82,15 @@ def test_fuzz_design(clang, tmp_path, targets, identifier):  # noqa: F811 (clang
 
 
 def fuzz_linked_model(clang: str, tmp_path: Path, identifier: str, model_c: Path, gen: Path,
-                      name: str | None = None) -> int:
-    """Build fuzz_fmi.c linked with the glue, linalg.c and one model.c (its model_vars.h in gen) and fuzz it from
-    the fsmc seed corpus (run_fuzzer: FUZZ_RUNS[name or identifier] inputs, fixed seed; new units in
-    tmp_path/corpus); fail on any finding. Returns the number of inputs run."""
-    exe = tmp_path / f"fuzz_{identifier}"
+                      name: str | None = None) -> None:
+    """Build fuzz_fmi.c linked with the glue, linalg.c and one model.c (its model_vars.h in gen), fuzz it for
+    FUZZ_RUNS[name] inputs from the fsmc seed corpus and the target's grown corpus (test_c_robustness.run_fuzzer; name: the
+    run's name for its logs, artifacts and grown corpus, default the identifier), and fail on any finding."""
     command = [clang, *STRICT_C, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
                f"-I{SRC / 'include'}", f"-I{SRC / 'common'}", f"-I{gen}", str(C_DIR / "fuzz_fmi.c"),
                str(SRC / "common" / "fmu_core.c"), str(SRC / "common" / "fmu_glue.c"), str(SRC / "common" / "linalg.c"),
                str(model_c),
-               "-lm", "-o", str(exe)]
-    result = run(command, f"compile_fuzz_{identifier}", 300)
-    if result.returncode != 0 and "libclang_rt" in result.stderr:
-        missing_tool(f"clang lacks its libFuzzer/sanitizer runtimes: {result.stderr.strip()[:300]}")
-    assert result.returncode == 0, f"compiling the fuzz target failed:\n{result.stderr}"
-    return run_fuzzer(exe, name or identifier, C_DIR / "corpus" / "fsmc", tmp_path)
+               "-lm"]
+    exe = compiled(f"fuzz_linked_{identifier}", command, f"fuzz_{identifier}", [gen / "model_vars.h"], 300,
+                   fuzzer_runtime_missing)
+    run_fuzzer(exe, name or identifier, C_DIR / "corpus" / "fsmc", tmp_path)

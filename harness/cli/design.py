@@ -11,8 +11,6 @@ from harness import paths
 from harness.cli import period
 from harness.cli.common import dist_option
 from harness.errors import InputError
-from harness.design.summary import summary
-from harness.design.synthesis import load_design
 
 
 def design_file(value: str | Path) -> Path:
@@ -32,6 +30,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
+    from harness.design.summary import summary  # here, not at the top: scipy's import is for this command only
+    from harness.design.synthesis import load_design
+
     design = load_design(design_file(args.file))
     at = None
     if args.at is not None:
