@@ -5,9 +5,9 @@ and pytest-xdist worker that asks for it.
 
     folder = cached("sanitize", key(files=build_inputs(), options=[compiler]), lambda out: build_into(out))
 
-An entry is the folder build/test_cache/<name>-<key>/, where key is a hash of the content of the source files and
+An entry is the folder .build/test_cache/<name>-<key>/, where key is a hash of the content of the source files and
 of the options (compiler identity, flags, ...). It is built once under a file lock (fcntl.flock on
-build/test_cache/<name>-<key>.lock): the first process that asks builds it into a temporary folder and renames it
+.build/test_cache/<name>-<key>.lock): the first process that asks builds it into a temporary folder and renames it
 into place when the build has returned; a process that asks meanwhile waits on the lock and then reuses the
 folder. A changed source or option gives another key, so a stale entry is never used; the older entries of the
 same name are removed when a new one is stored. `make clean` (rm -rf build) empties the cache.
@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
 ROOT = Path(__file__).resolve().parents[1]
-CACHE = ROOT / "build" / "test_cache"
+CACHE = ROOT / ".build" / "test_cache"
 COMPLETE = ".complete"
 
 
@@ -80,7 +80,7 @@ def key(files: Iterable[Path] = (), options: Iterable[object] = ()) -> str:
 
 
 def cached(name: str, entry_key: str, build: Callable[[Path], None]) -> Path:
-    """The folder build/test_cache/<name>-<entry_key>/, filled by build(folder) the first time it is asked for
+    """The folder .build/test_cache/<name>-<entry_key>/, filled by build(folder) the first time it is asked for
     (once across processes: under a file lock, built into a temporary folder that is renamed into place only when
     build has returned; an exception leaves no entry). A failed build is retried by the next caller."""
     final = CACHE / f"{name}-{entry_key}"

@@ -177,7 +177,7 @@ def test_missing_fmu_is_rebuilt_with_a_note(tmp_path: Path, monkeypatch: pytest.
     monkeypatch.setattr(paths, "DEFAULT_DIST", dist)
     monkeypatch.delenv(paths.DIST_ENV, raising=False)
     assert cli.ensure_fmus(dist) == dist
-    assert calls == [(dist, paths.ROOT / "build", {})]
+    assert calls == [(dist, paths.build_dir(), {})]
     err = capsys.readouterr().err
     assert err.startswith("note: dist/fsmc.fmu, dist/hydraulic_axis.fmu missing: building") and err.count("\n") == 1
     assert (dist / "fsmc.fmu").is_file() and (dist / "hydraulic_axis.fmu").is_file()

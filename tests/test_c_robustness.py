@@ -17,8 +17,8 @@ Runs the C programs of tests/c/:
     hydraulic_axis 790 vs 771), and then fuzzes from there; docs/testing.md has the numbers for every target.
 
 The tools come from tests/c/install_tools.sh. A missing tool fails the test under CI (CI=true) and skips it
-elsewhere. Logs go to build/c_tests/. Every program, fuzz target and the sanitizer build is built once per sources
-and options in the test build cache (tests/build_cache.py, build/test_cache/), shared with the other C test files
+elsewhere. Logs go to .build/c_tests/. Every program, fuzz target and the sanitizer build is built once per sources
+and options in the test build cache (tests/build_cache.py, .build/test_cache/), shared with the other C test files
 and across pytest-xdist workers.
 """
 from __future__ import annotations
@@ -46,7 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "tests" / "c"
 SRC = ROOT / "fmu_src"
 DIST = ROOT / "dist"
-BUILD = ROOT / "build"
+BUILD = ROOT / ".build"  # the project's build output (harness.paths.build_dir of a checkout)
 OUT = BUILD / "c_tests"
 GROWN = C_DIR / "corpus" / "grown"
 MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
@@ -106,7 +106,7 @@ def c_compiler() -> list[str]:
 
 def run(command: list[str], log_name: str, timeout: float, env: dict[str, str] | None = None,
         cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """Run a command, keep its output in build/c_tests/<log_name>.log, and return the completed process."""
+    """Run a command, keep its output in .build/c_tests/<log_name>.log, and return the completed process."""
     OUT.mkdir(parents=True, exist_ok=True)
     try:
         result = subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd,
@@ -122,7 +122,7 @@ def tail(text: str, lines: int = 60) -> str:
 
 
 def compile_c(command: list[str], what: str, timeout: float = 180, on_failure=None) -> None:
-    """Run a compile command (log: build/c_tests/compile_<what>.log); on failure call on_failure(result) if given
+    """Run a compile command (log: .build/c_tests/compile_<what>.log); on failure call on_failure(result) if given
     (a missing runtime: skip or fail as missing_tool does), then fail with the compiler's output."""
     result = run(command, f"compile_{what}", timeout=timeout)
     if result.returncode != 0 and on_failure is not None:
@@ -288,7 +288,7 @@ def clang() -> str:
 @pytest.mark.parametrize("model", MODELS)
 def test_fuzz(clang, tmp_path, model):
     """libFuzzer on the model linked directly: first every committed regression input, then FUZZ_RUNS[model] inputs of fuzzing
-    from the seed corpus. A crash is saved under build/c_tests/fuzz_artifacts_<model>/: add it to
+    from the seed corpus. A crash is saved under .build/c_tests/fuzz_artifacts_<model>/: add it to
     tests/c/regressions/<model>/ with the fix."""
     gen = BUILD / "gen" / model
     assert (gen / "model_vars.h").is_file(), f"{gen / 'model_vars.h'} is missing: run `make build`"
