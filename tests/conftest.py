@@ -20,9 +20,11 @@ from scheduling import pytest_collection_modifyitems, pytest_xdist_make_schedule
 
 
 def source_files() -> list[Path]:
-    """Every file the FMUs are built from: fmu_src/**, designs/*.toml, harness/design/*.py and build_fmu.py."""
+    """Every file the FMUs are built from: fmu_src/**, designs/*.toml, harness/design/*.py and build_fmu.py (not
+    the bytecode that importing fmu_src/codegen.py or loop_packaging.py leaves in fmu_src/__pycache__/: it is
+    written during a run and would make the next run rebuild every FMU)."""
     trees = [SRC.rglob("*"), (ROOT / "designs").glob("*.toml"), (ROOT / "harness" / "design").glob("*.py")]
-    return [p for tree in trees for p in tree if p.is_file()] + [ROOT / "build_fmu.py"]
+    return [p for tree in trees for p in tree if p.is_file() and "__pycache__" not in p.parts] + [ROOT / "build_fmu.py"]
 
 
 def fmus_are_stale() -> bool:
