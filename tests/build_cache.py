@@ -25,8 +25,11 @@ import subprocess
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+from fmu_helpers import BUILD  # tests/ is on sys.path (tests/conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
-CACHE = ROOT / "build" / "test_cache"
+#: In the tests' build output folder (fmu_helpers.BUILD), next to build/c_tests/.
+CACHE = BUILD / "test_cache"
 COMPLETE = ".complete"
 
 
