@@ -28,6 +28,12 @@ class Plant(Strict):
 
     A: Matrix = Field(description="n x n nominal plant matrix, row-major (a list of n rows)")
     B: Matrix = Field(description="n x m nominal input matrix, row-major (a list of n rows of m entries)")
+    states: list[str] | None = Field(default=None, description="n names of the states x[1..n] (default x1, x2, "
+                                     "...): letters, digits and _, starting with a letter, all different")
+    state_units: list[str] | None = Field(default=None, description="n units of the states (default: unit-less); "
+                                          "free text such as 'rad', 'rad/s', 'A'")
+    inputs: list[str] | None = Field(default=None, description="m names of the inputs u[1..m] (default u1, u2, ...)")
+    input_units: list[str] | None = Field(default=None, description="m units of the inputs (default: unit-less)")
 
 
 class Sliding(Strict):

@@ -13,6 +13,7 @@ sliding poles and m eigenvalues at the origin (Remark 2), since C (A - B K_E) = 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,6 +57,10 @@ class Design:
     fuzzy: dict[str, np.ndarray]
     u_max: np.ndarray
     raw: DesignFile = field(repr=False)
+    state_names: list[str] = field(default_factory=list)  # n names ([plant] states; default x1..xn)
+    state_units: list[str] = field(default_factory=list)  # n units ("" = unit-less)
+    input_names: list[str] = field(default_factory=list)  # m names ([plant] inputs; default u1..um)
+    input_units: list[str] = field(default_factory=list)  # m units ("" = unit-less)
 
     @property
     def n(self) -> int:
@@ -137,6 +142,39 @@ def _vector(path: Path, where: str, values: list[float] | None, length: int, low
     if low is not None and np.any(array < low):
         raise _fail(path, where, f"entries must be >= {low} (got {array.tolist()})")
     return array
+
+
+#: A state or input name: it becomes a CSV column and a figure label, so letters, digits and _ only.
+NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
+#: A unit string as FMI carries it (a unit's name): no control characters, no quotes.
+UNIT_PATTERN = re.compile(r"^[^\x00-\x1f\x7f\"'<>&]{0,64}$")
+
+
+def _names(path: Path, where: str, given: list[str] | None, count: int, default: str) -> list[str]:
+    """The `count` names of [plant] states/inputs (default: default1..), each a name, all different."""
+    if given is None:
+        return [f"{default}{k}" for k in range(1, count + 1)]
+    if len(given) != count:
+        raise _fail(path, where, f"has {len(given)} names, must have {count}")
+    for name in given:
+        if not NAME_PATTERN.match(name):
+            raise _fail(path, where, f"'{name}' is not a name (a letter, then letters, digits or _; at most 64)")
+    duplicates = sorted({name for name in given if given.count(name) > 1})
+    if duplicates:
+        raise _fail(path, where, f"'{duplicates[0]}' is given twice")
+    return list(given)
+
+
+def _units(path: Path, where: str, given: list[str] | None, count: int) -> list[str]:
+    """The `count` units of [plant] state_units/input_units (default: unit-less)."""
+    if given is None:
+        return [""] * count
+    if len(given) != count:
+        raise _fail(path, where, f"has {len(given)} units, must have {count}")
+    for unit in given:
+        if not UNIT_PATTERN.match(unit):
+            raise _fail(path, where, f"'{unit}' is not a unit (at most 64 printable characters, no quotes or <>&)")
+    return list(given)
 
 
 def _poles(path: Path, raw: list[float | list[float]], count: int) -> np.ndarray:
@@ -266,7 +304,11 @@ def load_design(path: Path) -> Design:
     design = Design(path=path, name=raw.design.name, description=raw.design.description, source=raw.design.source,
                     A=A, B=B, C=C, K_E=K_E, requested_poles=requested, delta=delta, epsilon=float(bounds.epsilon),
                     upsilon=upsilon, switching_law=raw.switching.law, phi_bl=phi_bl, fuzzy_law=raw.fuzzy.law,
-                    fuzzy=fuzzy, u_max=u_max, raw=raw)
+                    fuzzy=fuzzy, u_max=u_max, raw=raw,
+                    state_names=_names(path, "[plant] states", raw.plant.states, n, "x"),
+                    state_units=_units(path, "[plant] state_units", raw.plant.state_units, n),
+                    input_names=_names(path, "[plant] inputs", raw.plant.inputs, m, "u"),
+                    input_units=_units(path, "[plant] input_units", raw.plant.input_units, m))
     unstable = [p for p in design.sliding_poles() if not p.real < 0]
     if requested is None and unstable:
         raise _fail(path, "[sliding] C", f"the sliding motion has eigenvalue {unstable[0]:.6g}, not in the open left "
