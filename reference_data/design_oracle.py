@@ -16,9 +16,12 @@ Contents
                 K_E = (CB)^-1 C A (9) and C (A - B K_E) = 0.
     law         control(design, x, x_ref, dx_ref, s_prev) -> ControlOutput (u, u_eq, u_sw, u_fuzzy, s, phi), the law
                 of (4), (9), (14)/(16), (15), (21)+(24)/(25) or (27), (28) in error coordinates e = x - x_ref.
-    simulation  simulate(...): x' = (A + dA) x + (B + dB) u + w with u held over each sample period T and dA, dB, w
-                held over each sample, integrated exactly (matrix exponential of the augmented system) on q
-                sub-steps per sample; returns the state at every sub-step and the held u, s, phi of every sample.
+                About an operating point (x_op, u_op) ([operating_point] of the design file) the law acts on the
+                deviations x - x_op, x_ref - x_op and u = u_op + its sum, clipped to +-u_max (the absolute input).
+    simulation  simulate(...): x' = (A + dA) (x - x_op) + (B + dB) (u - u_op) + w with u held over each sample period
+                T and dA, dB, w held over each sample, integrated exactly (matrix exponential of the augmented
+                system) on q sub-steps per sample; returns the state at every sub-step and the held u, s, phi of
+                every sample.
     bounds      matching_bounds(A_hat, B_hat, vertices): delta, epsilon of (3) from perturbed (A, B) and the part of
                 each perturbation that is not in the range of B (unmatched).
     scenarios   load_design_scenario(path): a design scenario file (designs/scenarios/*.toml) read by this module
@@ -50,6 +53,8 @@ SCHEMA: dict[str, tuple[set[str], set[str]]] = {
     "fuzzy": ({"law"}, {"u_Fm", "sigma_phi", "gamma_m", "sigma_s", "sigma_ds"}),
     "limits": ({"u_max"}, set()),
 }
+#: Optional tables of a design file: [operating_point] (x, u; each optional) and [uncertainty] (not used here).
+OPTIONAL_TABLES: dict[str, tuple[set[str], set[str]]] = {"operating_point": (set(), {"x", "u"})}
 FUZZY_PARAMS: dict[str, tuple[str, ...]] = {
     "none": (),
     "tanh": ("u_Fm", "sigma_phi"),
@@ -226,7 +231,7 @@ class Design:
 
     K_E (9), CB, its inverse and the gain rows of (14) are computed at construction: build a new Design (rather than
     assigning to A, B, C, delta, epsilon or phi_bl) to change them. Vectors left None default to 0 (u_max: no limit,
-    sigma_*: 1).
+    sigma_*: 1). x_op, u_op: the operating point the model (A, B) is linearised about (default 0).
     """
 
     A: np.ndarray
@@ -246,6 +251,8 @@ class Design:
     u_max: np.ndarray | None = None
     name: str = ""
     poles: np.ndarray | None = None
+    x_op: np.ndarray | None = None
+    u_op: np.ndarray | None = None
     K_E: np.ndarray = field(init=False)
     CB: np.ndarray = field(init=False)
     CB_inv: np.ndarray = field(init=False)
@@ -275,6 +282,8 @@ class Design:
         self.sigma_s = vec(self.sigma_s, m, 1.0)
         self.sigma_ds = vec(self.sigma_ds, m, 1.0)
         self.u_max = vec(self.u_max, m, np.inf)
+        self.x_op = vec(self.x_op, n, 0.0)
+        self.u_op = vec(self.u_op, m, 0.0)
         if not 0.0 <= self.epsilon < 1.0:
             raise DesignError(f"epsilon must be in [0, 1), got {self.epsilon}")
         self.has_bl = bool(np.any(self.phi_bl > 0.0))
@@ -326,26 +335,28 @@ def fuzzy_gamma(d: Design, s: np.ndarray, s_prev: np.ndarray | None) -> np.ndarr
 
 def control(d: Design, x: Sequence[float], x_ref: Sequence[float] | None = None,
             dx_ref: Sequence[float] | None = None, s_prev: Sequence[float] | None = None) -> ControlOutput:
-    """The FSMC law for one sample, in error coordinates e = x - x_ref.
+    """The FSMC law for one sample, in error coordinates e = x - x_ref, about the operating point (x_op, u_op).
 
     s = C e (4); phi = (CB)^T s (15); u_eq = -K_E e + (CB)^-1 C (dx_ref - A x_ref) (7)-(9) with the tracking term;
     u_sw,j = -gain_j * sw_j with gain of (14) (|e_i| for |x_i|) or (16), sw_j = sgn(phi_j) or sat(phi_j/phi_bl_j) when
     phi_bl_j > 0; u_fuzzy by (27) -u_Fm tanh(phi/sigma_phi) or (21) -gamma phi with gamma of (24)/(25);
-    u = clip(u_eq + u_sw + u_fuzzy, -u_max, u_max) (28). s_prev is s of the previous sample (None on the first).
-    x_ref None means x_ref = 0 and dx_ref = 0 (regulation).
+    u = clip(u_op + u_eq + u_sw + u_fuzzy, -u_max, u_max) (28). s_prev is s of the previous sample (None on the
+    first). x and x_ref are absolute: the linear model sees the deviations x - x_op, x_ref - x_op (in u_eq's
+    tracking term A (x_ref - x_op)). x_ref None means x_ref = 0 and dx_ref = 0 (the controller FMU's start values).
     """
     m = d.m
     x = np.asarray(x, float)
-    if x_ref is None:
+    if x_ref is None and not (np.any(d.x_op) or np.any(d.u_op)):
         e = x
         ks = d.KC @ e
         u_eq = -ks[:m]
     else:
-        x_ref = np.asarray(x_ref, float)
+        x_ref = np.zeros(d.n) if x_ref is None else np.asarray(x_ref, float)
         dx_ref = np.zeros(d.n) if dx_ref is None else np.asarray(dx_ref, float)
-        e = x - x_ref
+        x_dev, ref_dev = x - d.x_op, x_ref - d.x_op  # deviations from the operating point
+        e = x_dev - ref_dev
         ks = d.KC @ e
-        u_eq = d.CB_inv @ (d.C @ (dx_ref - d.A @ x_ref)) - ks[:m]
+        u_eq = d.CB_inv @ (d.C @ (dx_ref - d.A @ ref_dev)) - ks[:m]
     s = ks[m:]  # (4)
     phi = d.CB.T @ s  # (15)
     sw = np.sign(phi)
@@ -359,7 +370,7 @@ def control(d: Design, x: Sequence[float], x_ref: Sequence[float] | None = None,
         u_f = np.zeros(m)
     else:
         u_f = -fuzzy_gamma(d, s, None if s_prev is None else np.asarray(s_prev, float)) * phi  # (21)
-    u = np.minimum(np.maximum(u_eq + u_sw + u_f, -d.u_max), d.u_max)  # (28)
+    u = np.minimum(np.maximum(d.u_op + (u_eq + u_sw + u_f), -d.u_max), d.u_max)  # (28), the absolute u
     return ControlOutput(u=u, u_eq=u_eq, u_sw=u_sw, u_fuzzy=u_f, s=s, phi=phi)
 
 
@@ -447,28 +458,29 @@ def simulate(d: Design, x0: Sequence[float], T: float, N: int, q: int = 1,
     """Sampled-data closed loop over N periods T, each split into q exact sub-steps.
 
     At t_k = k T the law control() samples x(t_k), x_ref(t_k), dx_ref(t_k) (reference(t) -> (x_ref, dx_ref); zero if
-    None) and s of the previous sample; u is held over [t_k, t_k + T). The plant x' = (A + dA) x + (B + dB) u + w
-    uses the Perturbation returned by perturbation(k, t_k), held over the same period (None: the nominal plant); its
-    exact discretisation is recomputed only when a different Perturbation object is returned.
+    None) and s of the previous sample; u is held over [t_k, t_k + T). The plant, the deviation model about the
+    design's operating point, x' = (A + dA) (x - x_op) + (B + dB) (u - u_op) + w, uses the Perturbation returned by
+    perturbation(k, t_k), held over the same period (None: the nominal plant); its exact discretisation is
+    recomputed only when a different Perturbation object is returned. x0 and the returned x are absolute.
     """
     n, m = d.n, d.m
     h = T / q
     zero = Perturbation(np.zeros((n, n)), np.zeros((n, m)), np.zeros(n))
-    x = np.asarray(x0, float).copy()
+    x = np.asarray(x0, float) - d.x_op  # the deviation from the operating point
     xs = np.zeros((N * q + 1, n))
     dxs = np.zeros((N, q + 1, n))
     outs: dict[str, np.ndarray] = {k: np.zeros((N, m)) for k in ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi")}
-    xs[0] = x
+    xs[0] = d.x_op + x
     s_prev = None
     cache_key, cache = None, None
     perts = []
     for k in range(N):
         tk = k * T
         if reference is None:
-            o = control(d, x, None, None, s_prev)
+            o = control(d, d.x_op + x, None, None, s_prev)
         else:
             xr, dxr = reference(tk)
-            o = control(d, x, xr, dxr, s_prev)
+            o = control(d, d.x_op + x, xr, dxr, s_prev)
         s_prev = o.s
         for name in outs:
             outs[name][k] = getattr(o, name)
@@ -479,9 +491,10 @@ def simulate(d: Design, x0: Sequence[float], T: float, N: int, q: int = 1,
             cache = (Ap, Bp) + _substep_maps(Ap, Bp, h, q)
             cache_key = p
         Ap, Bp, P, Su, Sw = cache
-        pts = P @ x + Su @ o.u + Sw @ p.w           # (q, n): x at t_k + i h, i = 1..q
-        xs[k * q + 1:(k + 1) * q + 1] = pts
-        force = Bp @ o.u + p.w
+        u_dev = o.u - d.u_op
+        pts = P @ x + Su @ u_dev + Sw @ p.w         # (q, n): x - x_op at t_k + i h, i = 1..q
+        xs[k * q + 1:(k + 1) * q + 1] = d.x_op + pts
+        force = Bp @ u_dev + p.w
         dxs[k, 0] = Ap @ x + force
         dxs[k, 1:] = pts @ Ap.T + force
         x = pts[-1]
@@ -548,13 +561,16 @@ def _vector(value: object, k: int, where: str) -> np.ndarray:
 
 
 def check_schema(doc: dict, where: str) -> None:
-    """Exactly the tables and keys of SCHEMA (and the optional [uncertainty] table, the physical model behind the
-    bounds, which the oracle does not use): missing or unknown keys raise DesignError naming file and key."""
+    """Exactly the tables and keys of SCHEMA, the optional tables of OPTIONAL_TABLES, and the optional
+    [uncertainty] table (the physical model behind the bounds, which the oracle does not use): missing or unknown
+    keys raise DesignError naming file and key."""
     for table in doc:
-        if table not in SCHEMA and table != "uncertainty":
+        if table not in SCHEMA and table not in OPTIONAL_TABLES and table != "uncertainty":
             raise DesignError(f"{where}: unknown table [{table}]")
-    for table, (required, optional) in SCHEMA.items():
+    for table, (required, optional) in {**SCHEMA, **OPTIONAL_TABLES}.items():
         if table not in doc:
+            if table in OPTIONAL_TABLES:
+                continue
             raise DesignError(f"{where}: missing table [{table}]")
         keys = set(doc[table])
         for k in sorted(required - keys):
@@ -589,6 +605,9 @@ def load_design(path: str | Path) -> Design:
     else:
         C = _matrix(doc["sliding"]["C"], m, n, f"{where}: [sliding] C")
     fz = doc["fuzzy"]
+    op = doc.get("operating_point", {})
+    x_op = _vector(op["x"], n, f"{where}: [operating_point] x") if "x" in op else None
+    u_op = _vector(op["u"], m, f"{where}: [operating_point] u") if "u" in op else None
     get = lambda key: _vector(fz[key], m, f"{where}: [fuzzy] {key}") if key in fz else None  # noqa: E731
     return Design(A=A, B=B, C=C, delta=_vector(doc["bounds"]["delta"], n, f"{where}: [bounds] delta"),
                   epsilon=float(doc["bounds"]["epsilon"]),
@@ -598,7 +617,7 @@ def load_design(path: str | Path) -> Design:
                   fuzzy=fz["law"], u_Fm=get("u_Fm"), sigma_phi=get("sigma_phi"), gamma_m=get("gamma_m"),
                   sigma_s=get("sigma_s"), sigma_ds=get("sigma_ds"),
                   u_max=_vector(doc["limits"]["u_max"], m, f"{where}: [limits] u_max"),
-                  name=str(doc["design"]["name"]), poles=poles)
+                  name=str(doc["design"]["name"]), poles=poles, x_op=x_op, u_op=u_op)
 
 
 def pole_errors(d: Design, poles: np.ndarray) -> tuple[np.ndarray, float]:
@@ -745,7 +764,7 @@ class DesignScenario:
             scalars["fuzzy"] = FUZZY_MODES[fuzzy_mode]
         model = Design(A=d.A, B=d.B, C=d.C if C is None else np.asarray(C, float), epsilon=float(scalars["epsilon"]),
                        switching=str(scalars["switching"]), fuzzy=str(scalars["fuzzy"]), name=d.name, poles=d.poles,
-                       **vectors)
+                       x_op=d.x_op, u_op=d.u_op, **vectors)
         if C is not None:
             check_surface(model, d.poles)
         return model
@@ -811,8 +830,8 @@ def _step_signal(doc: dict, table: str, kinds: tuple[str, ...], n: int, where: s
 
 
 def load_design_scenario(path: str | Path, designs: Path | None = None) -> DesignScenario:
-    """Read a design scenario file and the design file it names (designs/<design>.toml; `designs` defaults to the
-    folder above the scenario's). DesignError naming the file and key for anything outside SCENARIO_SCHEMA."""
+    """Read a design scenario file and the design file it names (a name: designs/<design>.toml, `designs`
+    defaulting to the folder above the scenario's; a path ending in .toml: relative to the scenario file). DesignError naming the file and key for anything outside SCENARIO_SCHEMA."""
     path = Path(path)
     with open(path, "rb") as fh:
         doc = tomllib.load(fh)
@@ -831,7 +850,12 @@ def load_design_scenario(path: str | Path, designs: Path | None = None) -> Desig
         for k in sorted(keys - required - optional):
             raise DesignError(f"{where}: [{table}] unknown key {k!r}")
     run = doc["scenario"]
-    design_file = (designs if designs is not None else path.parent.parent) / f"{run['design']}.toml"
+    named = str(run["design"])
+    if named.endswith(".toml") or "/" in named or "\\" in named:  # a path, relative to the scenario file
+        design_file = Path(named).expanduser()
+        design_file = design_file if design_file.is_absolute() else path.parent / design_file
+    else:  # the name of a shipped design
+        design_file = (designs if designs is not None else path.parent.parent) / f"{named}.toml"
     if not design_file.is_file():
         raise DesignError(f"{where}: [scenario] design {run['design']!r}: no file {design_file.name}")
     design = load_design(design_file)

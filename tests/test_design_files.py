@@ -216,6 +216,8 @@ BAD = [
     ("u_max = [10.0]", "u_max = [-1.0]", "[limits] u_max: entries must be > 0"),
     ('source = "made up for the test"\n', "", "[design] missing key 'source'"),
     ("[limits]", "[limits]\nu_min = [1.0]", "[limits] unknown key 'u_min'"),
+    ("[limits]", "[operating_point]\nx = [1.0, 0.0]\n[limits]", "[operating_point] x: has 2 entries, must have 3"),
+    ("[limits]", "[operating_point]\nu = [10.0]\n[limits]", "[operating_point] u: u[1] = 10 is not inside +-u_max"),
 ]
 
 

@@ -166,7 +166,7 @@ def test_closed_loop_agrees_with_the_oracle(path: Path, variant: str) -> None:
     for k in range(N):
         law = oracle.control(model, x_fmu[k], x_ref[k], np.zeros(n), s_fmu[k - 1] if k > 0 else None)
         worst_law = max(worst_law, float(np.abs(law.u - u_fmu[k]).max() / u_scale))
-        predicted = Phi @ x_fmu[k] + Gamma @ (own.B @ u_fmu[k] + w[k])
+        predicted = model.x_op + Phi @ (x_fmu[k] - model.x_op) + Gamma @ (own.B @ (u_fmu[k] - model.u_op) + w[k])
         worst_step = max(worst_step, float((np.abs(predicted - x_fmu[k + 1]) / x_scale).max()))
     print(f"{name} {variant}: law {worst_law:.2e}, plant step {worst_step:.2e} (relative)", end="")
     assert worst_law < 1e-9 and worst_step < 1e-11

@@ -1,7 +1,10 @@
 /* FSMC of Section II for a linear plant (1) with DIM_n states and DIM_m inputs, built per design file.
  * Equation numbers are those of Ha, Nguyen, Rye, Durrant-Whyte, IEEE Trans. Ind. Electron. 48(1), 2001.
  *
- *   e = x - x_ref,  u = sat(u_eq + u_sw + u_fuzzy, u_max)   (28)
+ *   e = x - x_ref,  u = sat(u_op + u_eq + u_sw + u_fuzzy, u_max)   (28)
+ *
+ * The design's linear model is about the operating point (x_op, u_op): the law acts on the deviations x - x_op and
+ * x_ref - x_op (their difference is e) and its sum is added to u_op; u_max bounds the absolute u (an actuator limit).
  *
  * K_E, CB and (CB)^-1 C are computed from the parameters A, B, C at initialization; the law is memoryless except for
  * s latched at each fmi2DoStep (Delta s of (24)).
@@ -53,8 +56,8 @@ void model_calculate_outputs(ModelData *data) {
     int i, j, k;
     for (i = 0; i < N; i++) {
         e[i] = REAL(x)[i] - REAL(x_ref)[i];
-        tracking[i] = REAL(dx_ref)[i]; /* dx_ref - A x_ref */
-        for (k = 0; k < N; k++) tracking[i] -= REAL(A)[i * N + k] * REAL(x_ref)[k];
+        tracking[i] = REAL(dx_ref)[i]; /* dx_ref - A (x_ref - x_op): the reference as a deviation */
+        for (k = 0; k < N; k++) tracking[i] -= REAL(A)[i * N + k] * (REAL(x_ref)[k] - REAL(x_op)[k]);
     }
     sliding_function(data, s);
     for (j = 0; j < M; j++) {
@@ -79,8 +82,8 @@ void model_calculate_outputs(ModelData *data) {
         REAL(u_eq)[j] = u_eq;
         REAL(u_sw)[j] = u_sw;
         REAL(u_fuzzy)[j] = u_fuzzy;
-        /* (28) u = u_E + u_S + u_F, saturated */
-        REAL(u)[j] = fmin(fmax(u_eq + u_sw + u_fuzzy, -REAL(u_max)[j]), REAL(u_max)[j]);
+        /* (28) u = u_E + u_S + u_F about the operating point's u_op, saturated */
+        REAL(u)[j] = fmin(fmax(REAL(u_op)[j] + (u_eq + u_sw + u_fuzzy), -REAL(u_max)[j]), REAL(u_max)[j]);
     }
 }
 

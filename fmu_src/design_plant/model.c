@@ -1,5 +1,8 @@
 /* Linear plant (1) of a design file, x' = A x + B u + w, with DIM_n states and DIM_m inputs.
  *
+ * About an operating point (x_op, u_op) the model is one of deviations: the internal state is d = x - x_op,
+ * d' = A d + B (u - u_op) + w, and the output is x = x_op + d (x_op = u_op = 0: the plain model).
+ *
  * Over a communication step of length h with u and w held, the exact solution is
  *   x(t + h) = Phi x(t) + Gamma (B u + w),  Phi = e^(A h),  Gamma = integral_0^h e^(A tau) d tau,
  * both read off the exponential of the augmented matrix [[A, I], [0, 0]] h (Van Loan, IEEE Trans. Autom. Control
@@ -19,12 +22,12 @@
 
 typedef char sizes_fit[(M >= 1 && 2 * N <= LINALG_MAX) ? 1 : -1];
 
-/* B u + w at the current inputs */
+/* B (u - u_op) + w at the current inputs */
 static void forcing(const ModelData *data, double f[N]) {
     int i, j;
     for (i = 0; i < N; i++) {
         f[i] = REAL(w)[i];
-        for (j = 0; j < M; j++) f[i] += REAL(B)[i * M + j] * REAL(u)[j];
+        for (j = 0; j < M; j++) f[i] += REAL(B)[i * M + j] * (REAL(u)[j] - REAL(u_op)[j]);
     }
 }
 
@@ -35,13 +38,14 @@ void model_calculate_outputs(ModelData *data) {
     for (i = 0; i < N; i++) {
         double dx = f[i];
         for (k = 0; k < N; k++) dx += REAL(A)[i * N + k] * INTERNAL(state)[k];
-        REAL(x)[i] = INTERNAL(state)[i];
+        REAL(x)[i] = REAL(x_op)[i] + INTERNAL(state)[i];
         REAL(dx)[i] = dx; /* (1) with the nominal or perturbed A, B set as parameters */
     }
 }
 
 void model_initialize(ModelData *data) {
-    memcpy(INTERNAL(state), REAL(x0), sizeof(double) * N);
+    int i;
+    for (i = 0; i < N; i++) INTERNAL(state)[i] = REAL(x0)[i] - REAL(x_op)[i]; /* the deviation */
     *INTERNAL(h_cached) = 0.0; /* A may have changed: no cached transition matrices */
 }
 

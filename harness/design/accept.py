@@ -2,14 +2,16 @@
 
 * interface contract: the controller FMU declares, for the design's n and m, the inputs x[i], x_ref[i], dx_ref[i],
   the outputs u[j], u_eq[j], u_sw[j], u_fuzzy[j], s[j], phi[j], the parameters and the calculated K_E[j,i]; the
-  plant FMU the inputs u[j], w[i] and the outputs x[i] (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
+  plant FMU the inputs u[j], w[i] and the outputs x[i]; both the parameters x_op[i], u_op[j] for a design with a
+  non-zero [operating_point] (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
 * law vs oracle: for a seeded sequence of random inputs (stepped, so that Delta s of (24) is exercised), every
   output equals the independent oracle's law (reference_data/design_oracle.py, with the design's C) to 1e-9 of its
   own scale (output_scales: the largest term of (28) for u and its terms, the magnitudes of the terms of s and
   phi for those), in every fuzzy mode;
 * closed loop vs oracle: every design scenario of the design (designs/scenarios/), run on the two FMUs by the
   generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state, and the
-  plant's next state the oracle's exact discretisation, to 1e-9 (relative).
+  plant's next state the oracle's exact discretisation (of the deviation model about the design's operating point,
+  x_op and u_op as the oracle reads them from the design file), to 1e-9 (relative).
 """
 from __future__ import annotations
 
@@ -69,6 +71,10 @@ def check_contract(controller: Path, plant: Path, design: Design) -> CheckResult
     want |= {("parameter", name) for name in ("fuzzy_mode", "switching_mode", "epsilon")}
     plant_want = {("input", f"u[{j}]") for j in range(1, m + 1)} | {("input", f"w[{i}]") for i in range(1, n + 1)}
     plant_want |= {("output", f"x[{i}]") for i in range(1, n + 1)}
+    if np.any(design.x_op) or np.any(design.u_op):  # a design about an operating point needs the FMUs to know it
+        op = {("parameter", f"x_op[{i}]") for i in range(1, n + 1)} | {("parameter", f"u_op[{j}]")
+                                                                          for j in range(1, m + 1)}
+        want, plant_want = want | op, plant_want | op
     problems = []
     for fmu, wanted in ((controller, want), (plant, plant_want)):
         declared = {(v.causality, name) for name, v in scalar_variables(read_fmu_description(fmu), fmu.name).items()}
@@ -106,6 +112,7 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
             s_prev, names = None, [f"{name}[{j + 1}]" for name in OUTPUTS for j in range(m)]
             for k in range(samples):
                 x, x_ref, dx_ref = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+                x, x_ref = design.x_op + x, design.x_op + x_ref  # about the operating point (absolute inputs)
                 if rng.random() < 0.3:  # near the surface, where sgn/sat and the fuzzy terms switch
                     x = x_ref + 1e-4 * rng.normal(size=n)
                 fmu.set_values({**{f"x[{i + 1}]": x[i] for i in range(n)},
@@ -152,7 +159,8 @@ def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | No
     for k in range(N):
         law = oracle.control(model, x[k], ref[k], np.zeros(n), s[k - 1] if k > 0 else None)
         worst_law = max(worst_law, float(np.abs(law.u - u[k]).max() / u_scale))
-        predicted = Phi @ x[k] + Gamma @ (scenario.B @ u[k] + w[k])
+        # the deviation model about the operating point: x+ = x_op + Phi (x - x_op) + Gamma (B (u - u_op) + w)
+        predicted = model.x_op + Phi @ (x[k] - model.x_op) + Gamma @ (scenario.B @ (u[k] - model.u_op) + w[k])
         worst_step = max(worst_step, float((np.abs(predicted - x[k + 1]) / x_scale).max()))
     return worst_law, worst_step
 

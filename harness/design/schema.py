@@ -77,7 +77,18 @@ class Fuzzy(Strict):
 class Limits(Strict):
     """Actuator limits."""
 
-    u_max: list[float] = Field(description="m saturation levels u_max,j > 0")
+    u_max: list[float] = Field(description="m saturation levels u_max,j > 0: |u_j| <= u_max,j bounds the absolute "
+                               "input (an actuator limit), also about an operating point")
+
+
+class OperatingPoint(Strict):
+    """Optional: the operating point (x_op, u_op) the linear model (1) was made about. A and B describe the
+    deviations x - x_op, u - u_op; the controller's inputs x, x_ref and its output u stay absolute."""
+
+    x: list[float] | None = Field(default=None, description="n values of the state at the operating point "
+                                  "(default 0), in the units of the states")
+    u: list[float] | None = Field(default=None, description="m values of the input that holds the operating point "
+                                  "(default 0); |u_j| < u_max,j, since u_max bounds the absolute u")
 
 
 class Uncertainty(Strict):
@@ -109,4 +120,5 @@ class DesignFile(Strict):
     switching: Switching
     fuzzy: Fuzzy
     limits: Limits
+    operating_point: OperatingPoint | None = None
     uncertainty: Uncertainty | None = None

@@ -27,6 +27,9 @@ def summary(design: Design, at: np.ndarray | None = None) -> str:
     """The text the design command prints: sizes, C, K_E, CB, eigenvalues, a switching gain, the bounds."""
     n, m = design.n, design.m
     lines = [f"design '{design.name}' ({design.path}): n = {n} states, m = {m} inputs", design.description, ""]
+    if np.any(design.x_op) or np.any(design.u_op):
+        lines += [f"operating point: x_op = {design.x_op.tolist()}, u_op = {design.u_op.tolist()} (A, B act on "
+                  "x - x_op, u - u_op; u = u_op + the law, |u| <= u_max)", ""]
     how = ("given in [sliding] C" if design.requested_poles is None else
            "designed from [sliding] poles in the regular form, normalised "
            + ("c_n = 1 (Remark 3)" if m == 1 else "CB = I (Remark 2 leaves C free up to this choice)"))

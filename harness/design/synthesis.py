@@ -61,6 +61,14 @@ class Design:
     state_units: list[str] = field(default_factory=list)  # n units ("" = unit-less)
     input_names: list[str] = field(default_factory=list)  # m names ([plant] inputs; default u1..um)
     input_units: list[str] = field(default_factory=list)  # m units ("" = unit-less)
+    x_op: np.ndarray | None = None  # n, the operating point's state ([operating_point] x; None: zero)
+    u_op: np.ndarray | None = None  # m, the input that holds it ([operating_point] u; None: zero)
+
+    def __post_init__(self) -> None:
+        if self.x_op is None:
+            self.x_op = np.zeros(self.A.shape[0])
+        if self.u_op is None:
+            self.u_op = np.zeros(self.B.shape[1])
 
     @property
     def n(self) -> int:
@@ -101,13 +109,16 @@ class Design:
             "epsilon": self.epsilon, "upsilon": self.upsilon.tolist(), "phi_bl": self.phi_bl.tolist(),
             "u_max": self.u_max.tolist(),
             "fuzzy_mode": FUZZY_LAWS[self.fuzzy_law][0], "switching_mode": SWITCHING_LAWS[self.switching_law],
+            "x_op": self.x_op.tolist(), "u_op": self.u_op.tolist(),
         }
         values.update({k: v.tolist() for k, v in self.fuzzy.items()})
         return values
 
     def plant_parameters(self) -> dict[str, object]:
-        """The plant FMU's parameter start values: the nominal A, B and x0 = 0."""
-        return {"A": self.A.tolist(), "B": self.B.tolist(), "x0": [0.0] * self.n}
+        """The plant FMU's parameter start values: the nominal A, B, the operating point and x0 = x_op (at rest
+        there)."""
+        return {"A": self.A.tolist(), "B": self.B.tolist(), "x0": self.x_op.tolist(), "x_op": self.x_op.tolist(),
+                "u_op": self.u_op.tolist()}
 
 
 def _fail(path: Path, where: str, message: str) -> InputError:
@@ -249,6 +260,23 @@ def design_switching_matrix(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> 
     return np.linalg.solve(surface @ B, surface)  # CB = I: S2 = B2^-1, since [F I] T B = B2
 
 
+def _operating_point(path: Path, raw: DesignFile, n: int, m: int,
+                     u_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """[operating_point] x (n finite values) and u (m finite values, |u_j| < u_max,j: the limit bounds the absolute
+    u, so an operating point at or beyond it cannot be held); each defaults to zero."""
+    op = raw.operating_point
+    x = op.x if op is not None else None
+    u = op.u if op is not None else None
+    x_op = np.zeros(n) if x is None else _vector(path, "[operating_point] x", x, n, low=None)
+    u_op = np.zeros(m) if u is None else _vector(path, "[operating_point] u", u, m, low=None)
+    beyond = np.flatnonzero(np.abs(u_op) >= u_max)
+    if beyond.size:
+        j = int(beyond[0])
+        raise _fail(path, "[operating_point] u", f"u[{j + 1}] = {u_op[j]:g} is not inside +-u_max = "
+                    f"+-{u_max[j]:g} ([limits] u_max bounds the absolute input)")
+    return x_op, u_op
+
+
 def load_design(path: Path) -> Design:
     """Read, check and complete a design file; raise InputError with one line naming the file and key."""
     path = Path(path)
@@ -301,6 +329,7 @@ def load_design(path: Path) -> Design:
             raise _fail(path, f"[fuzzy] {key}", f"missing: law '{raw.fuzzy.law}' uses {', '.join(used)}")
         values = given if given is not None else [default] * m
         fuzzy[key] = _vector(path, f"[fuzzy] {key}", values, m, positive=key.startswith("sigma"))
+    x_op, u_op = _operating_point(path, raw, n, m, u_max)
     design = Design(path=path, name=raw.design.name, description=raw.design.description, source=raw.design.source,
                     A=A, B=B, C=C, K_E=K_E, requested_poles=requested, delta=delta, epsilon=float(bounds.epsilon),
                     upsilon=upsilon, switching_law=raw.switching.law, phi_bl=phi_bl, fuzzy_law=raw.fuzzy.law,
@@ -308,7 +337,8 @@ def load_design(path: Path) -> Design:
                     state_names=_names(path, "[plant] states", raw.plant.states, n, "x"),
                     state_units=_units(path, "[plant] state_units", raw.plant.state_units, n),
                     input_names=_names(path, "[plant] inputs", raw.plant.inputs, m, "u"),
-                    input_units=_units(path, "[plant] input_units", raw.plant.input_units, m))
+                    input_units=_units(path, "[plant] input_units", raw.plant.input_units, m),
+                    x_op=x_op, u_op=u_op)
     unstable = [p for p in design.sliding_poles() if not p.real < 0]
     if requested is None and unstable:
         raise _fail(path, "[sliding] C", f"the sliding motion has eigenvalue {unstable[0]:.6g}, not in the open left "
