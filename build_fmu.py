@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """Build the project's Co-Simulation FMUs into dist/: FMI 2.0 (dist/<id>.fmu) and FMI 3.0 (dist/fmi3/<id>.fmu).
 
-For each model folder under fmu_src/ (fsmc, hydraulic_axis, axis_sensors), build_model() generates from its
-model.toml the FMI 2.0 and the FMI 3.0 modelDescription.xml, the C tables model_vars.h (one for both versions) and
-sources/buildDescription.xml, compiles the shared core (fmu_src/common/fmu_core.c), the glue of each FMI version
-(fmu_glue.c, fmu3_glue.c) and the model's physics for every target platform:
+For each model folder under fmu_src/ (fsmc, hydraulic_axis, axis_sensors, load_frequency_area), build_model()
+generates from its model.toml the FMI 2.0 and the FMI 3.0 modelDescription.xml, the C tables model_vars.h (one for
+both versions) and sources/buildDescription.xml, compiles the shared core (fmu_src/common/fmu_core.c), the glue of
+each FMI version (fmu_glue.c, fmu3_glue.c) and the model's physics for every target platform:
 
     linux64  the native C compiler           -> binaries/linux64/<id>.so  (FMI 3.0: binaries/x86_64-linux/)
     win64    MinGW-w64, static C runtime     -> binaries/win64/<id>.dll   (FMI 3.0: binaries/x86_64-windows/)
@@ -61,7 +61,7 @@ render_c_header, render_model_description = _codegen.render_c_header, _codegen.r
 render_model_description_fmi3 = _codegen.render_model_description_fmi3
 render_build_description, source_files = _codegen.render_build_description, _codegen.source_files
 
-MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
+MODELS = ("fsmc", "hydraulic_axis", "axis_sensors", "load_frequency_area")
 DESIGNS = ROOT / "designs"
 #: The design templates: (folder under fmu_src/, suffix of the identifier after the design's name).
 DESIGN_TEMPLATES = (("design_controller", ""), ("design_plant", "_plant"))

@@ -37,7 +37,7 @@ HERE = Path(__file__).resolve().parent
 DATA_TREES = ("fmu_src", "native", "bench", "designs", "reference_data")
 DATA_FILES = ("build_fmu.py",)
 #: The models build_fmu.py builds besides the designs (build_fmu.MODELS), and the closed-loop products.
-MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
+MODELS = ("fsmc", "hydraulic_axis", "axis_sensors", "load_frequency_area")
 LOOP_PRODUCTS = ("excavator_axis.ssp", "fsmc_axis_loop.fmu")
 IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo")
 NO_FMUS_ENV = "FSMC_WHEEL_WITHOUT_FMUS"

@@ -51,7 +51,7 @@ def _design_fmu_names() -> tuple[str, ...]:
 
 
 DESIGN_FMU_NAMES = _design_fmu_names()
-FMU_NAMES = ("fsmc", "hydraulic_axis", "axis_sensors")
+FMU_NAMES = ("fsmc", "hydraulic_axis", "axis_sensors", "load_frequency_area")
 ALL_FMU_NAMES = (*FMU_NAMES, *DESIGN_FMU_NAMES)
 
 FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL = range(5)

@@ -70,6 +70,9 @@ def test_simulates_standalone_with_default_experiment(name: str) -> None:
         for out, inp in (("x_meas", "x"), ("v_est", "v"), ("a_est", "a"), ("p_L_meas", "p_L")):
             start = next(v.start for v in md.modelVariables if v.name == inp)
             assert (result[out] == float(start)).all(), out
+    elif name == "load_frequency_area":  # no load change, no setting change: every deviation stays exactly zero
+        for out in outputs:
+            assert (result[out] == 0.0).all(), out
     else:  # no valve input: the piston stays (nearly) where it started, within the stroke
         assert result["x"].min() >= 0.0 and result["x"].max() <= 0.442
         assert np.abs(result["x"] - 0.144).max() < 1e-3
@@ -152,7 +155,11 @@ def _modifications() -> dict[str, Callable[[Model], None]]:
         m.variables[0].vr = max(v.vr for v in m.variables) + 1
 
     def drop_dependency(m: Model) -> None:
-        var = next(v for v in m.variables if v.depends_on)
+        var = next((v for v in m.variables if v.depends_on), None)
+        if var is None:  # a model without direct feedthrough (load_frequency_area): give an output one instead
+            var = next(v for v in m.variables if v.causality == "output")
+            var.depends_on = [next(v.name for v in m.variables if v.causality == "input")]
+            return
         var.depends_on = var.depends_on[1:]
 
     def add_variable(m: Model) -> None:

@@ -49,6 +49,13 @@ def design_plant_inputs(k: int) -> dict[str, float]:
     return {"u[1]": 1e-6 * math.sin(2 * math.pi * t) + 1e-7 * (-1.0) ** k, "w[3]": 0.1 * math.sin(3 * t)}
 
 
+def load_frequency_inputs(k: int) -> dict[str, float]:
+    """A chattering load-reference setting around a sine and a load step, for the load-frequency plant (whose
+    rate limit and backlash, both on by default, carry memory across steps)."""
+    t = k * STEP
+    return {"dP_ref": 0.05 * math.sin(2 * math.pi * t) + 0.01 * (-1.0) ** k, "dP_L": 0.1 if k >= 20 else 0.0}
+
+
 def sensor_inputs(k: int) -> dict[str, float]:
     """A moving piston and a varying load pressure for the sensor block."""
     t = k * STEP
@@ -66,6 +73,8 @@ DRIVERS: dict[str, tuple[dict[str, float], Callable[[int], dict[str, float]], tu
     # the sensor block with every kind of memory: observer, noise generator, delay line
     "axis_sensors": ({"estimator": 3, "x_resolution": 1e-4, "p_noise_std": 2e4, "p_resolution": 100.0,
                       "delay_samples": 2, "seed": 11}, sensor_inputs, ("x_meas", "v_est", "a_est", "p_L_meas")),
+    "load_frequency_area": ({"backlash": 0.002}, load_frequency_inputs,
+                            ("d_omega", "dP_m", "dP_V", "int_d_omega", "P_V_t")),
 }
 
 
