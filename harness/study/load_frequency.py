@@ -26,6 +26,8 @@ SYSTEM = "load_frequency_area"
 VARIANTS = ("linear", "grc", "backlash", "both")
 #: The design scenario's load step (pu) and its time (s), and its step (s).
 LOAD_STEP, STEP_TIME, STEP = 0.2, 1.0, 0.01
+#: Settling band of the frequency: a fraction of the largest |d_omega| of the run.
+FREQUENCY_BAND = 0.02
 #: The plant's states in the order of the design's x[1..4].
 STATES = ("d_omega", "dP_m", "dP_V", "int_d_omega")
 
@@ -49,7 +51,10 @@ def variant_metrics(rec: Recording, phi_bl: float = 1e-3) -> dict[str, float]:
     - u_total_variation: harness.analysis.metrics.u_total_variation of u over the whole run (pu/s);
     - u_hf_power_fraction: harness.analysis.metrics.u_hf_power_fraction of u over the second half (share of the
       power of u - mean(u) above 20 Hz);
-    - nadir: the smallest d_omega (pu); final_d_omega: |d_omega| at the end (pu); final_dP_m: dP_m at the end.
+    - nadir: the smallest d_omega (pu); final_d_omega: |d_omega| at the end (pu); final_dP_m: dP_m at the end;
+    - frequency_settling: the time from the load step until |d_omega| stays within FREQUENCY_BAND of |nadir| to
+      the end (s; inf if the last sample is outside): the settling of the frequency to its set point 0, which
+      design_metrics' settling_time (relative to the run's end state) does not see when the run ends unsettled.
     """
     rows = rec.rows
     columns = {"time": rec.columns["time"][:rows], "u[1]": rec.columns["u"][:rows], "s[1]": rec.columns["s"][:rows],
@@ -60,16 +65,21 @@ def variant_metrics(rec: Recording, phi_bl: float = 1e-3) -> dict[str, float]:
     out = design_metrics(SimpleNamespace(columns=columns, rows=rows), len(STATES), 1, [STEP_TIME], np.array([phi_bl]))
     t, u = columns["time"], columns["u[1]"]
     half = rows // 2
-    out.update(u_total_variation=u_total_variation(t, u), u_hf_power_fraction=u_hf_power_fraction(t[half:], u[half:]),
-               nadir=float(np.min(rec.columns["d_omega"][:rows])), final_d_omega=float(abs(rec.columns["d_omega"][rows - 1])),
-               final_dP_m=float(rec.columns["dP_m"][rows - 1]))
+    d_omega = np.abs(rec.columns["d_omega"][:rows])
+    outside = np.flatnonzero(d_omega > FREQUENCY_BAND * d_omega.max())
+    settle = (math.inf if len(outside) and outside[-1] == rows - 1 else
+              max(0.0, float(t[outside[-1] + 1]) - STEP_TIME) if len(outside) else 0.0)
+    out.update(frequency_settling=settle, u_total_variation=u_total_variation(t, u), u_hf_power_fraction=u_hf_power_fraction(t[half:], u[half:]),
+               nadir=float(np.min(rec.columns["d_omega"][:rows])),
+               final_d_omega=float(abs(rec.columns["d_omega"][rows - 1])), final_dP_m=float(rec.columns["dP_m"][rows - 1]))
     return out
 
 
 def table(dist: Path | str, duration: float = 30.0, load: float = LOAD_STEP) -> str:
     """A markdown table of variant_metrics for every variant."""
-    head = ("| plant | nadir d_omega (pu) | final abs(d_omega) (pu) | final dP_m (pu) | settling (s) | "
-            "u TV (pu/s) | u TV, 2nd half (pu/s) | u power > 20 Hz, 2nd half | s sign changes (1/s) |")
+    head = ("| plant | nadir d_omega (pu) | final abs(d_omega) (pu) | final dP_m (pu) | frequency settling (s) | "
+            "settling_time (s) | u TV (pu/s) | u TV, 2nd half (pu/s) | u power > 20 Hz, 2nd half | "
+            "s sign changes, 2nd half (1/s) |")
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
     for variant in VARIANTS:
         rec = run_variant(variant, dist, duration, load)
@@ -78,7 +88,9 @@ def table(dist: Path | str, duration: float = 30.0, load: float = LOAD_STEP) -> 
             continue
         m = variant_metrics(rec)
         settle = "not settled" if math.isinf(m["settling_time"]) else f"{m['settling_time']:.2f}"
-        lines.append(f"| {variant} | {m['nadir']:.4g} | {m['final_d_omega']:.2e} | {m['final_dP_m']:.4g} | {settle} | "
+        frequency = "not settled" if math.isinf(m["frequency_settling"]) else f"{m['frequency_settling']:.2f}"
+        lines.append(f"| {variant} | {m['nadir']:.4g} | {m['final_d_omega']:.2e} | {m['final_dP_m']:.4g} | "
+                     f"{frequency} | {settle} | "
                      f"{m['u_total_variation']:.3g} | {m['u_total_variation_per_s']:.3g} | "
                      f"{m['u_hf_power_fraction']:.3g} | {m['s_sign_changes_per_s']:.3g} |")
     return "\n".join(lines)
