@@ -1,5 +1,5 @@
 """Robustness of the three model FMUs (fsmc, hydraulic_axis, axis_sensors) through the raw FMI 2.0 C API (issue: bad calls, bad inputs and saved state never crash a
-host, and every fault is reported).
+host, and every fault is reported); the load-frequency plant (load_frequency_area) is fuzzed only (FUZZ_ONLY).
 
 Runs the C programs of tests/c/:
   * fmi_robustness.c, built with -std=c99 -Wall -Wextra -Wpedantic -Werror, three ways:
@@ -50,6 +50,9 @@ BUILD = ROOT / ".build"  # the project's build output (harness.paths.build_dir o
 OUT = BUILD / "c_tests"
 GROWN = C_DIR / "corpus" / "grown"
 MODELS = ("fsmc", "hydraulic_axis", "axis_sensors")
+#: Model FMUs fuzzed (test_fuzz) that fmi_robustness.c has no variable table for; their seeds are fsmc's corpus
+#: (fuzz_fmi.c's programs are generic: variable indices wrap around the model's own variables).
+FUZZ_ONLY = ("load_frequency_area",)
 # The second FMU of each run, for the cross-FMU checks (foreign instances, states and GUIDs).
 OTHER = {"fsmc": "hydraulic_axis", "hydraulic_axis": "fsmc", "axis_sensors": "fsmc"}
 #: libFuzzer's -seed for every fuzz run (FUZZ_SEED overrides it to explore further by hand).
@@ -64,6 +67,7 @@ FUZZ_RUNS = {
     "fsmc": 150_000,                  # (15 299 /s)
     "hydraulic_axis": 50_000,         # (4 954 /s)
     "axis_sensors": 120_000,          # (12 342 /s)
+    "load_frequency_area": 50_000,    # (10 000 /s, in a 6 s run from the fsmc seeds)
     "excavator": 75_000,              # (15 224 /s)
     "excavator_plant": 26_000,        # (5 302 /s)
     "fuzz_two_input": 75_000,         # (15 099 /s)
@@ -285,7 +289,7 @@ def clang() -> str:
     return path
 
 
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", MODELS + FUZZ_ONLY)
 def test_fuzz(clang, tmp_path, model):
     """libFuzzer on the model linked directly: first every committed regression input, then FUZZ_RUNS[model] inputs of fuzzing
     from the seed corpus. A crash is saved under .build/c_tests/fuzz_artifacts_<model>/: add it to
@@ -298,8 +302,8 @@ def test_fuzz(clang, tmp_path, model):
                *model_sources(model), "-lm"]
     exe = compiled(f"fuzz_{model}", command, f"fuzz_{model}", [gen / "model_vars.h"], 300, fuzzer_runtime_missing)
 
-    run_fuzzer(exe, model, C_DIR / "corpus" / model, tmp_path,
-               sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file()))
+    seeds = C_DIR / "corpus" / ("fsmc" if model in FUZZ_ONLY else model)
+    run_fuzzer(exe, model, seeds, tmp_path, sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file()))
 
 
 def fuzzer_runtime_missing(result: subprocess.CompletedProcess) -> None:
