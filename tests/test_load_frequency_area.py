@@ -9,7 +9,7 @@
   until dP_V has crossed the play; off, P_V_t is dP_V.
 * The system harness/systems/load_frequency_area.toml (the design's controller on this plant, the design scenario's
   0.2 pu load step), run from Python: the linear plant settles; the rate constraint deepens the frequency dip and
-  keeps the area from recovering within 30 s; the backlash leaves a small hunting offset of the frequency.
+  keeps the area from recovering within 30 s; the backlash leaves the frequency in a small limit cycle.
 """
 from __future__ import annotations
 
@@ -120,6 +120,8 @@ def test_the_nonlinearities_in_the_closed_loop(loop_metrics: dict[str, dict[str,
     assert grc["nadir"] < 10 * linear["nadir"] and grc["final_d_omega"] > 0.1
     assert grc["final_dP_m"] < 0.2 * 30 / 120 * 1.01 and grc["max_abs_u"] == 1.0
     assert grc["u_total_variation"] > 100 * linear["u_total_variation"]
-    # the backlash leaves the frequency off zero by a small amount that the integral state does not remove at once
-    assert 1e-6 < backlash["final_d_omega"] < 1e-4 and backlash["nadir"] == pytest.approx(linear["nadir"], rel=0.01)
+    # the backlash leaves the dip as it was but the frequency in a small limit cycle (hunting) about zero
+    assert 1e-6 < backlash["late_amplitude"] < 1e-4 and backlash["late_sign_changes"] >= 2
+    assert linear["late_amplitude"] < 1e-8
+    assert backlash["nadir"] == pytest.approx(linear["nadir"], rel=0.01)
     assert both["nadir"] == pytest.approx(grc["nadir"], rel=0.01)

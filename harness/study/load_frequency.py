@@ -52,6 +52,8 @@ def variant_metrics(rec: Recording, phi_bl: float = 1e-3) -> dict[str, float]:
     - u_hf_power_fraction: harness.analysis.metrics.u_hf_power_fraction of u over the second half (share of the
       power of u - mean(u) above 20 Hz);
     - nadir: the smallest d_omega (pu); final_d_omega: |d_omega| at the end (pu); final_dP_m: dP_m at the end;
+    - late_amplitude: max |d_omega| over the last third of the run (pu); late_sign_changes: the sign changes of
+      d_omega there (a limit cycle shows as both non-zero);
     - frequency_settling: the time from the load step until |d_omega| stays within FREQUENCY_BAND of |nadir| to
       the end (s; inf if the last sample is outside): the settling of the frequency to its set point 0, which
       design_metrics' settling_time (relative to the run's end state) does not see when the run ends unsettled.
@@ -69,7 +71,10 @@ def variant_metrics(rec: Recording, phi_bl: float = 1e-3) -> dict[str, float]:
     outside = np.flatnonzero(d_omega > FREQUENCY_BAND * d_omega.max())
     settle = (math.inf if len(outside) and outside[-1] == rows - 1 else
               max(0.0, float(t[outside[-1] + 1]) - STEP_TIME) if len(outside) else 0.0)
-    out.update(frequency_settling=settle, u_total_variation=u_total_variation(t, u), u_hf_power_fraction=u_hf_power_fraction(t[half:], u[half:]),
+    late = rec.columns["d_omega"][:rows][2 * rows // 3:]
+    out.update(late_amplitude=float(np.abs(late).max()),
+               late_sign_changes=float(np.count_nonzero(np.diff(np.sign(late)) != 0)),
+               frequency_settling=settle, u_total_variation=u_total_variation(t, u), u_hf_power_fraction=u_hf_power_fraction(t[half:], u[half:]),
                nadir=float(np.min(rec.columns["d_omega"][:rows])),
                final_d_omega=float(abs(rec.columns["d_omega"][rows - 1])), final_dP_m=float(rec.columns["dP_m"][rows - 1]))
     return out
