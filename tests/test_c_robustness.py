@@ -67,7 +67,7 @@ FUZZ_RUNS = {
     "fsmc": 150_000,                  # (15 299 /s)
     "hydraulic_axis": 50_000,         # (4 954 /s)
     "axis_sensors": 120_000,          # (12 342 /s)
-    "load_frequency_area": 50_000,    # (10 000 /s, in a 6 s run from the fsmc seeds)
+    "load_frequency_area": 50_000,    # (10 714 /s, 30 s run from the fsmc seeds)
     "excavator": 75_000,              # (15 224 /s)
     "excavator_plant": 26_000,        # (5 302 /s)
     "fuzz_two_input": 75_000,         # (15 099 /s)
