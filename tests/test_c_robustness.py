@@ -303,7 +303,8 @@ def test_fuzz(clang, tmp_path, model):
     exe = compiled(f"fuzz_{model}", command, f"fuzz_{model}", [gen / "model_vars.h"], 300, fuzzer_runtime_missing)
 
     seeds = C_DIR / "corpus" / ("fsmc" if model in FUZZ_ONLY else model)
-    run_fuzzer(exe, model, seeds, tmp_path, sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file()))
+    run_fuzzer(exe, model, seeds, tmp_path,
+               sorted(p for p in (C_DIR / "regressions" / model).glob("*") if p.is_file()))
 
 
 def fuzzer_runtime_missing(result: subprocess.CompletedProcess) -> None:

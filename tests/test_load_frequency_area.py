@@ -28,7 +28,6 @@ def test_linear_case_is_the_design_plant() -> None:
     rng = np.random.default_rng(20)
     steps = 3000
     levels = rng.normal(0.0, 0.1, size=steps // 50 + 1)  # dP_ref changes every 0.5 s
-    worst = 0.0
     with FMUInstance("load_frequency_area") as plant, FMUInstance("load_frequency_plant") as linear:
         plant.initialize(OFF)
         linear.initialize()

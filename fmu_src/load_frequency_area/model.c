@@ -87,6 +87,7 @@ void model_calculate_outputs(ModelData *data) {
 
 int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
     const double gap = fabs(R(dP_V) - R(P_V_t));
+    const double slack = 4.0 * DBL_EPSILON * fmax(fabs(R(dP_V)), fabs(R(P_V_t))); /* rounding of x -+ backlash/2 */
     if (!(isfinite(R(d_omega)) && isfinite(R(dP_m)) && isfinite(R(dP_V)) && isfinite(R(int_d_omega)) &&
           isfinite(R(P_V_t)))) { /* a restored state must be finite */
         snprintf(msg, MODEL_MSG_LEN, "non-finite state d_omega = %g, dP_m = %g, dP_V = %g, int_d_omega = %g, "
@@ -94,10 +95,9 @@ int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
         return 1;
     }
     /* and respect the backlash: P_V_t within backlash/2 of dP_V (to rounding), or equal to it without backlash */
-    if (INT(backlash_on) == 1 ? !(gap <= 0.5 * R(backlash) + 4.0 * DBL_EPSILON * fmax(fabs(R(dP_V)), fabs(R(P_V_t))))
-                              : gap != 0.0) {
-        snprintf(msg, MODEL_MSG_LEN, "P_V_t = %.17g is %.17g from dP_V = %.17g, more than the backlash allows", R(P_V_t),
-                 gap, R(dP_V));
+    if (INT(backlash_on) == 1 ? !(gap <= 0.5 * R(backlash) + slack) : gap != 0.0) {
+        snprintf(msg, MODEL_MSG_LEN, "P_V_t = %.17g is %.17g from dP_V = %.17g, more than the backlash allows",
+                 R(P_V_t), gap, R(dP_V));
         return 1;
     }
     return 0;

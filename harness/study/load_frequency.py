@@ -74,9 +74,11 @@ def variant_metrics(rec: Recording, phi_bl: float = 1e-3) -> dict[str, float]:
     late = rec.columns["d_omega"][:rows][2 * rows // 3:]
     out.update(late_amplitude=float(np.abs(late).max()),
                late_sign_changes=float(np.count_nonzero(np.diff(np.sign(late)) != 0)),
-               frequency_settling=settle, u_total_variation=u_total_variation(t, u), u_hf_power_fraction=u_hf_power_fraction(t[half:], u[half:]),
+               frequency_settling=settle, u_total_variation=u_total_variation(t, u),
+               u_hf_power_fraction=u_hf_power_fraction(t[half:], u[half:]),
                nadir=float(np.min(rec.columns["d_omega"][:rows])),
-               final_d_omega=float(abs(rec.columns["d_omega"][rows - 1])), final_dP_m=float(rec.columns["dP_m"][rows - 1]))
+               final_d_omega=float(abs(rec.columns["d_omega"][rows - 1])),
+               final_dP_m=float(rec.columns["dP_m"][rows - 1]))
     return out
 
 
