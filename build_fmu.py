@@ -36,6 +36,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import tomllib
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -284,6 +285,8 @@ def design_models(design_file: Path) -> list[tuple[str, str, dict[str, int], dic
     sys.path.insert(0, str(ROOT))
     from harness.design import load_design
 
+    from harness.design import naming
+
     design = load_design(design_file)
     sizes = {"n": design.n, "m": design.m}
     starts = {"design_controller": design.controller_parameters(), "design_plant": design.plant_parameters()}
@@ -292,8 +295,13 @@ def design_models(design_file: Path) -> list[tuple[str, str, dict[str, int], dic
         identifier = design.name + suffix
         description = (f"{design.description} ({'controller' if not suffix else 'plant'} FMU of design "
                        f"'{design.name}', n = {design.n}, m = {design.m}; generated from {design_file.name})")
+        # the state- and input-indexed arrays carry the design's names and units per element (harness.design.naming)
+        variables = tomllib.loads((SRC / template / "model.toml").read_text(encoding="utf-8"))["variable"]
+        signals = {v["name"]: v["description"] for v in variables
+                   if v["name"] in naming.STATE_SIGNALS + naming.INPUT_SIGNALS}
         out.append((template, identifier, sizes, {"identifier": identifier, "description": description,
-                                                  "starts": starts[template]}))
+                                                  "starts": starts[template],
+                                                  "elements": naming.element_overrides(design, signals)}))
     return out
 
 

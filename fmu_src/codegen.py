@@ -9,6 +9,14 @@ consecutive value references from its `vr` (or, with `vr` omitted, from the next
 of the C arrays; FMI 2.0 sees it flattened into scalars `name[i]` / `name[i,k]` (structured naming, 1-based,
 row-major). Its start (and min, max) is a scalar for every element or a nested list of the array's shape;
 `overrides["starts"]` replaces the start of any variable (how a design's matrices become defaults).
+
+`overrides["elements"]` gives an array variable a unit and a description per element (how a design's state and
+input names and units reach its FMUs): `{"x": {"units": [...], "descriptions": [...], "description": "..."}}`,
+each list one entry per element row-major ("" = unit-less), `description` the whole array's. FMI 2.0 declares
+each element's own unit and description; an FMI 3.0 array variable has one unit and one description, so it gets
+the elements' unit only when they all share it (none otherwise) and the whole array's description, which names
+every element. A unit that [units] does not define is declared by name alone (no BaseUnit: a free-text unit of a
+design file has no stated SI exponents).
 """
 from __future__ import annotations
 
@@ -57,6 +65,8 @@ class Variable:
     depends_on: list[str] = field(default_factory=list)
     dims: tuple[int, ...] = ()
     starts: list[float] | None = None  # an array's start per element (row-major), when start is not one scalar
+    element_units: list[str | None] | None = None  # an array's unit per element (overrides["elements"])
+    element_descriptions: list[str] | None = None  # an array's description per element (overrides["elements"])
 
     @property
     def size(self) -> int:
@@ -76,8 +86,10 @@ class Variable:
         out = []
         for k, name in enumerate(self.element_names()):
             start = self.starts[k] if self.starts is not None else self.start
+            unit = self.element_units[k] if self.element_units is not None else self.unit
+            description = self.element_descriptions[k] if self.element_descriptions is not None else self.description
             out.append(Variable(name=name, vr=self.vr + k, type=self.type, causality=self.causality,
-                                variability=self.variability, description=self.description, unit=self.unit,
+                                variability=self.variability, description=description, unit=unit,
                                 start=start, min=self.min, max=self.max, min_exclusive=self.min_exclusive,
                                 max_exclusive=self.max_exclusive, depends_on=self.depends_on))
         return out
@@ -166,11 +178,13 @@ def _flatten_start(value: object, dims: tuple[int, ...], path: Path, where: str)
 def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict | None = None) -> Model:
     """Parse and check a model.toml; raise ModelDefinitionError naming the file and field on any problem.
 
-    sizes gives the symbolic array sizes used by dims; overrides may replace "identifier", "description" and, in
-    "starts", the start of any variable by name (a scalar or a nested list of its shape)."""
+    sizes gives the symbolic array sizes used by dims; overrides may replace "identifier", "description", in
+    "starts", the start of any variable by name (a scalar or a nested list of its shape) and, in "elements", the
+    units and descriptions of an array's elements (see the module docstring)."""
     sizes = dict(sizes or {})
     overrides = dict(overrides or {})
     start_overrides = dict(overrides.get("starts", {}))
+    element_overrides = dict(overrides.get("elements", {}))
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -181,7 +195,7 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
     glue = sorted(set(meta["sources"]) & {f for files in GLUE_SOURCES.values() for f in files})
     _require(not glue, path, "[model] sources", f"lists {glue}: name the model's own C files (and shared helpers "
              "such as linalg.c); the FMI glue of each FMI version is added by the build")
-    units = raw.get("units", {})
+    units = dict(raw.get("units", {}))
     variables: list[Variable] = []
     names: set[str] = set()
     vrs: set[int] = set()
@@ -222,6 +236,8 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
             max_exclusive=bool(entry.get("max_exclusive", False)), depends_on=list(entry.get("depends_on", [])),
             dims=dims, starts=starts,
         )
+        if var.name in element_overrides:
+            _elements(var, element_overrides.pop(var.name), units, path, where)
         for element in var.elements():
             if element.start is not None:
                 what = f"{where} {element.name}"
@@ -235,6 +251,7 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
         next_vr = max(next_vr, vr + size)
         variables.append(var)
     _require(not start_overrides, path, "overrides", f"no variables named {sorted(start_overrides)}")
+    _require(not element_overrides, path, "overrides", f"no variables named {sorted(element_overrides)}")
     inputs = {v.name for v in variables if v.causality == "input"}
     for var in variables:
         for dep in var.depends_on:
@@ -252,6 +269,28 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
         default_experiment=dict(meta["default_experiment"]), units=units, variables=variables, internals=internals,
         sizes=sizes,
     )
+
+
+def _elements(var: Variable, given: dict, units: dict[str, dict[str, int]], path: Path, where: str) -> None:
+    """Apply overrides["elements"][var.name] to an array variable: per-element units and descriptions (a unit new
+    to [units] is declared by name alone), the array's unit when all elements share one, its description."""
+    _require(bool(var.dims), path, where, "per-element units and descriptions need an array variable")
+    _require(set(given) <= {"units", "descriptions", "description"}, path, where,
+             f"element overrides take units, descriptions, description, not {sorted(set(given))}")
+    element_units = given.get("units")
+    if element_units is not None:
+        _require(len(element_units) == var.size, path, where, f"{len(element_units)} units for {var.size} elements")
+        var.element_units = [u or None for u in element_units]
+        for unit in var.element_units:
+            if unit is not None:
+                units.setdefault(unit, {})
+        var.unit = var.element_units[0] if len(set(var.element_units)) == 1 else None
+    descriptions = given.get("descriptions")
+    if descriptions is not None:
+        _require(len(descriptions) == var.size, path, where, f"{len(descriptions)} descriptions for {var.size} "
+                 "elements")
+        var.element_descriptions = list(descriptions)
+    var.description = given.get("description", var.description)
 
 
 def _fmt(value: float | int) -> str:
@@ -329,6 +368,9 @@ def _unit_definitions(model: Model) -> list[str]:
         return []
     lines = ["  <UnitDefinitions>"]
     for name, exponents in model.units.items():
+        if not exponents:  # a unit known by name only (a design file's free-text unit)
+            lines.append(f"    <Unit name={quoteattr(name)}/>")
+            continue
         attrs = " ".join(f'{k}="{v}"' for k, v in exponents.items())
         lines.append(f"    <Unit name={quoteattr(name)}><BaseUnit {attrs}/></Unit>")
     return [*lines, "  </UnitDefinitions>"]

@@ -43,7 +43,7 @@ SWITCHING_LAWS = ("robust", "known_plant")
 # poles / C; [fuzzy] needs the parameters of its law (FUZZY_PARAMS) and may carry the others.
 SCHEMA: dict[str, tuple[set[str], set[str]]] = {
     "design": ({"name", "description", "source"}, set()),
-    "plant": ({"A", "B"}, set()),
+    "plant": ({"A", "B"}, {"states", "state_units", "inputs", "input_units"}),  # names and units: not the law's
     "sliding": (set(), {"poles", "C"}),
     "bounds": ({"delta", "epsilon", "upsilon"}, set()),
     "switching": ({"law", "phi_bl"}, set()),
@@ -618,7 +618,8 @@ def pole_errors(d: Design, poles: np.ndarray) -> tuple[np.ndarray, float]:
 #: Schema of a design scenario file: table -> (required keys, optional keys); [scenario] and [initial] are required,
 #: the others optional; [controller] holds start values by FMI name (checked by Design-level rules in law()).
 SCENARIO_SCHEMA: dict[str, tuple[set[str], set[str]]] = {
-    "scenario": ({"name", "title", "source", "design", "duration", "plant_step", "controller_period"}, set()),
+    "scenario": ({"name", "title", "source", "design", "duration", "plant_step", "controller_period"},
+                 {"output"}),  # the output of interest names what the metrics measure, not what runs
     "initial": ({"x0"}, set()),
     "reference": ({"kind"}, {"value", "time"}),
     "disturbance": ({"kind"}, {"value", "time"}),

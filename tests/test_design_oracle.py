@@ -267,9 +267,10 @@ def test_matching_bounds_excavator():
 
 # ============================================================================================ design files
 def test_schema_is_the_issue_schema():
-    """The tables and keys the oracle accepts are exactly issue 11's."""
+    """The tables and keys the oracle accepts are exactly issue 11's, with issue 19's optional names and units."""
     assert {k: (sorted(r), sorted(o)) for k, (r, o) in SCHEMA.items()} == {
-        "design": (["description", "name", "source"], []), "plant": (["A", "B"], []),
+        "design": (["description", "name", "source"], []),
+        "plant": (["A", "B"], ["input_units", "inputs", "state_units", "states"]),
         "sliding": ([], ["C", "poles"]), "bounds": (["delta", "epsilon", "upsilon"], []),
         "switching": (["law", "phi_bl"], []),
         "fuzzy": (["law"], ["gamma_m", "sigma_ds", "sigma_phi", "sigma_s", "u_Fm"]), "limits": (["u_max"], [])}

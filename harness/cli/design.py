@@ -89,7 +89,8 @@ def cmd_run_design(args: argparse.Namespace) -> int:
     from harness.simulation.fmu import use_fmi_version, versioned_path
     from harness.paths import dist_dir
     from harness.output.results import atomic_write, write_csv_metadata
-    from harness.design.metrics import METRIC_UNITS, design_metrics
+    from harness.design import naming
+    from harness.design.figures import design_run_figures
     from harness.design.scenario import load_design_scenario, run_design_scenario
 
     use_fmi_version(args.fmi)
@@ -101,16 +102,25 @@ def cmd_run_design(args: argparse.Namespace) -> int:
             raise InputError(f"{path} is missing: build the design's FMUs with `fsmc-harness build --design "
                              f"{scenario.design.path} --out DIR` and name DIR with --dist")
     rec = run_design_scenario(scenario, dist, _overrides(args.set, args.controller))
-    frame = pd.DataFrame({k: v[:rec.rows] for k, v in rec.columns.items()})
+    recorded = list(rec.columns)
+    names = naming.column_names(scenario.design, recorded)
+    frame = pd.DataFrame({names[k]: v[:rec.rows] for k, v in rec.columns.items()})
     suffix = "" if rec.complete else ".incomplete"
-    path = args.out / "design_runs" / f"{scenario.name}_{args.controller}{suffix}.csv"
+    stem = f"{scenario.name}_{args.controller}{suffix}"
+    path = args.out / "design_runs" / f"{stem}.csv"
     atomic_write(path, lambda f: frame.to_csv(f, index=False, float_format="%.17g"))
-    units = {c: rec.units.get(c) or "-" for c in frame.columns}  # a design's states carry no units: "-"
-    write_csv_metadata(path, list(frame.columns), units, title=f"design scenario {scenario.name}")
+    units = {names[k]: u or "-" for k, u in naming.column_units(scenario.design, recorded).items()}  # "-": unit-less
+    write_csv_metadata(path, list(frame.columns), units, title=f"design scenario {scenario.name}",
+                       descriptions={names[k]: f"FMI variable {k}" for k in recorded if names[k] != k})
     print(f"{scenario.name} / {args.controller}: {rec.rows} samples -> {path}")
+    if rec.rows >= 2:
+        design_run_figures(rec, scenario, path.parent, stem, f"{scenario.name} ({args.controller})")
+        print(f"  figures -> {path.parent / stem}_{{states,control,phase}}.png")
     if not rec.complete:
         print(f"run incomplete: {rec.error}", file=sys.stderr)
         return 1
-    for key, value in design_metrics(rec, scenario.design.n, scenario.design.m, scenario.step_times(), scenario.design.phi_bl).items():
-        print(f"  {key:26s} {value:12.6g} {METRIC_UNITS[key]}")
+    metric_units = scenario.metric_units()
+    print(f"  output of interest: {scenario.design.state_names[scenario.output]}")
+    for key, value in scenario.metrics(rec).items():
+        print(f"  {key:26s} {value:12.6g} {metric_units[key]}")
     return 0

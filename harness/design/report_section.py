@@ -13,7 +13,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from harness.simulation.master import Recording  # noqa: E402
-from harness.design.metrics import METRIC_UNITS, design_metrics  # noqa: E402
 from harness.design.scenario import SCENARIOS, DesignScenario, load_design_scenario, run_design_scenario  # noqa: E402
 from harness.design.summary import pole_errors  # noqa: E402
 
@@ -44,7 +43,7 @@ def run_all(dist: Path, names: list[str] | None = None) -> list[DesignRun]:
         for variant in VARIANTS:
             overrides = {"fuzzy_mode": 0} if variant == "smc" else {}
             rec = run_design_scenario(scenario, dist, overrides)
-            metrics = design_metrics(rec, scenario.design.n, scenario.design.m, scenario.step_times(), scenario.design.phi_bl) if rec.complete else {}
+            metrics = scenario.metrics(rec) if rec.complete else {}
             runs.append(DesignRun(scenario, variant, rec, metrics))
     return runs
 
@@ -94,7 +93,9 @@ def section(runs: list[DesignRun], figures: dict[str, str]) -> str:
              "(`python build_fmu.py --design designs/NAME.toml`) and run on its scenario in `designs/scenarios/` by "
              "the generic master, with plain SMC (fuzzy_mode 0) and with the design file's fuzzy law. The plant is "
              "the design's linear model (1), integrated exactly; settling and reaching are defined in "
-             "`harness/design/metrics.py` (per transient: the state within 2 % of where it ends, |s| within 1 % of its largest value).", ""]
+             "`harness/design/metrics.py` (settling, overshoot and steady-state error of the scenario's output of interest: "
+             "settled within 2 % of its step of where each transient ends, overshoot in % of the step, the mean error "
+             "over the last 10 % of the run; reaching: |phi| within its boundary layer or 1 % of its largest value).", ""]
     by_scenario: dict[str, list[DesignRun]] = {}
     for run in runs:
         by_scenario.setdefault(run.scenario.name, []).append(run)
@@ -110,14 +111,16 @@ def section(runs: list[DesignRun], figures: dict[str, str]) -> str:
                 f"{r:.4g} / {a:.6g}" for r, a, _ in errors) + ".")
         else:
             lines.append("C given; sliding poles: " + ", ".join(f"{p:.6g}" for p in design.sliding_poles()) + ".")
-        lines += ["", "| controller | " + " | ".join(f"{k} [{METRIC_UNITS[k]}]" for k in METRIC_UNITS) + " |",
-                  "| --- | " + " | ".join("---" for _ in METRIC_UNITS) + " |"]
+        units = scenario.metric_units()
+        lines += ["", f"Output of interest: {design.state_names[scenario.output]}.", "",
+                  "| controller | " + " | ".join(f"{k} [{units[k]}]" for k in units) + " |",
+                  "| --- | " + " | ".join("---" for _ in units) + " |"]
         for run in group:
             label = "SMC" if run.variant == "smc" else f"FSMC ({design.fuzzy_law})"
             if not run.recording.complete:
-                lines.append(f"| {label} | failed: {_cell(str(run.recording.error))} |" + " |" * (len(METRIC_UNITS) - 1))
+                lines.append(f"| {label} | failed: {_cell(str(run.recording.error))} |" + " |" * (len(units) - 1))
                 continue
-            lines.append(f"| {label} | " + " | ".join(_fmt(run.metrics[k]) for k in METRIC_UNITS) + " |")
+            lines.append(f"| {label} | " + " | ".join(_fmt(run.metrics[k]) for k in units) + " |")
         lines += ["", f"![{name}]({figures[name]})", "",
                   f"Reproduce: `python build_fmu.py --design designs/{design.path.name}` then "
                   f"`python -m harness run-design {name}`.", ""]

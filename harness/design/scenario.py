@@ -26,6 +26,7 @@ from harness.inputs.schema import Strict, load_toml
 from harness.simulation.master import Master, Recording
 from harness.simulation import design_system as designs
 from harness.simulation.system import System
+from harness.design.metrics import design_metrics, metric_units
 from harness.design.synthesis import Design, load_design
 
 ROOT = paths.ROOT
@@ -46,6 +47,9 @@ class RunTable(Strict):
     plant_step: float = Field(gt=0, allow_inf_nan=False, description="s, the plant's communication step")
     controller_period: float = Field(gt=0, allow_inf_nan=False,
                                      description="s, an integer multiple of plant_step")
+    output: str | None = Field(None, description="the output of interest: the name of a state of the design "
+                               "([plant] states; default: the first state); settling time, overshoot and "
+                               "steady-state error are those of this output (harness/design/metrics.py)")
 
 
 class InitialTable(Strict):
@@ -108,9 +112,23 @@ class DesignScenario:
         return self.raw.scenario.name
 
     @property
+    def output(self) -> int:
+        """0-based index of the output of interest among the design's states ([scenario] output; default 0)."""
+        name = self.raw.scenario.output
+        return 0 if name is None else self.design.state_names.index(name)
+
+    @property
     def ratio(self) -> int:
         """Controller period in plant steps."""
         return int(round(self.raw.scenario.controller_period / self.raw.scenario.plant_step))
+
+    def metrics(self, rec: Recording) -> dict[str, float]:
+        """The metrics of a complete run of this scenario (harness.design.metrics.design_metrics of its output)."""
+        return design_metrics(rec, self.design.n, self.design.m, self.step_times(), self.design.phi_bl, self.output)
+
+    def metric_units(self) -> dict[str, str]:
+        """The unit of each metric for this scenario's output and the design's inputs."""
+        return metric_units(self.design.state_units[self.output], self.design.input_units)
 
     def times(self) -> np.ndarray:
         """Communication points t_k = k h, k = 0..N."""
@@ -177,6 +195,9 @@ def load_design_scenario(name_or_path: str | Path) -> DesignScenario:
                                    where=f"{path}: [scenario] design")
     design = load_design(design_file)
     n, m = design.n, design.m
+    if raw.scenario.output is not None and raw.scenario.output not in design.state_names:
+        raise InputError(f"{path}: [scenario] output: '{raw.scenario.output}' is not a state of design "
+                         f"{design.name} (states: {', '.join(design.state_names)})")
     x0 = _vector(path, "[initial] x0", raw.initial.x0, n)
     if raw.reference.kind == "step":
         _vector(path, "[reference] value", raw.reference.value, n)

@@ -13,6 +13,10 @@ def _matrix_text(name: str, M: np.ndarray) -> list[str]:
     return [f"{name} ({M.shape[0]} x {M.shape[1]}):", *rows]
 
 
+def _named(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit else f"{name} (unit-less)"
+
+
 def pole_errors(design: Design) -> list[tuple[complex, complex, float]]:
     """Each requested sliding pole, the nearest achieved eigenvalue of A - B K_E (one to one) and |difference|."""
     if design.requested_poles is None:
@@ -27,6 +31,10 @@ def summary(design: Design, at: np.ndarray | None = None) -> str:
     """The text the design command prints: sizes, C, K_E, CB, eigenvalues, a switching gain, the bounds."""
     n, m = design.n, design.m
     lines = [f"design '{design.name}' ({design.path}): n = {n} states, m = {m} inputs", design.description, ""]
+    lines += ["states x: " + ", ".join(f"x[{i}] = {_named(name, unit)}" for i, (name, unit) in
+                                       enumerate(zip(design.state_names, design.state_units), start=1)),
+              "inputs u: " + ", ".join(f"u[{j}] = {_named(name, unit)}" for j, (name, unit) in
+                                       enumerate(zip(design.input_names, design.input_units), start=1)), ""]
     how = ("given in [sliding] C" if design.requested_poles is None else
            "designed from [sliding] poles in the regular form, normalised "
            + ("c_n = 1 (Remark 3)" if m == 1 else "CB = I (Remark 2 leaves C free up to this choice)"))
