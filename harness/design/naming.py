@@ -46,6 +46,12 @@ def units(design: Design, base: str) -> list[str]:
     raise KeyError(base)
 
 
+def element_units(design: Design) -> dict[str, str]:
+    """The unit of every element of the loop's signals by its FMI 2.0 name: {"x[1]": "rad", "u_eq[1]": "V", ...}."""
+    return {f"{base}[{k}]": unit for base in STATE_SIGNALS + INPUT_SIGNALS
+            for k, unit in enumerate(units(design, base), start=1)}
+
+
 def names(design: Design, base: str) -> list[str]:
     """The name (state or input) each element of the loop signal `base` stands for."""
     if base in STATE_SIGNALS:

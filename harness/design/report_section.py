@@ -79,6 +79,8 @@ def figure(runs: list[DesignRun], path: Path) -> None:
 def _fmt(value: float) -> str:
     if isinstance(value, float) and math.isinf(value):
         return "never"
+    if isinstance(value, float) and math.isnan(value):  # overshoot of a run whose reference asks no step
+        return "n/a"
     return f"{value:.4g}"
 
 

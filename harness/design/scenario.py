@@ -26,6 +26,7 @@ from harness.inputs.schema import Strict, load_toml
 from harness.simulation.master import Master, Recording
 from harness.simulation import design_system as designs
 from harness.simulation.system import System
+from harness.design import naming
 from harness.design.metrics import design_metrics, metric_units
 from harness.design.synthesis import Design, load_design
 
@@ -165,10 +166,12 @@ class DesignScenario:
 
 
 def design_system(design: Design, plant_step: float, controller_period: float) -> System:
-    """The closed loop of a design's two FMUs (harness.simulation.design_system, the wiring in this module's docstring);
-    InputError if the controller period is not an integer multiple of the plant step."""
+    """The closed loop of a design's two FMUs (harness.simulation.design_system, the wiring in this module's docstring),
+    its columns in the design's units (harness.design.naming); InputError if the controller period is not an
+    integer multiple of the plant step."""
     try:
-        return designs.design_system(design.name, design.n, design.m, plant_step, controller_period)
+        return designs.design_system(design.name, design.n, design.m, plant_step, controller_period,
+                                     units=naming.element_units(design))
     except ValueError as exc:
         raise InputError(str(exc)) from None
 

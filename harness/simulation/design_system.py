@@ -34,8 +34,9 @@ def _indexed(name: str, count: int) -> list[str]:
 
 def design_system(name: str, n: int, m: int, plant_period: float, controller_period: float | None = None,
                   units: Mapping[str, str] | None = None) -> System:
-    """The system of design `name` with n states and m inputs (1 <= m < n). units: optional unit per base name
-    (x, x_ref, dx_ref, w, u, u_eq, ...) for the recorded columns. ValueError for bad sizes or periods."""
+    """The system of design `name` with n states and m inputs (1 <= m < n). units: optional unit per element
+    (x[1], u_eq[2], ...) or per base name (x, x_ref, dx_ref, w, u, u_eq, ...; an element's own comes first) for
+    the recorded columns. ValueError for bad sizes or periods."""
     if not (isinstance(n, int) and isinstance(m, int) and 1 <= m < n):
         raise ValueError(f"design {name}: sizes n = {n}, m = {m} must satisfy 1 <= m < n")
     controller_period = plant_period if controller_period is None else controller_period
@@ -50,9 +51,10 @@ def design_system(name: str, n: int, m: int, plant_period: float, controller_per
     inputs = [Input(f"{signal}[{i}]", Port(component, f"{signal}[{i}]"))
               for signal, component in (("x_ref", CONTROLLER), ("dx_ref", CONTROLLER), ("w", PLANT)) for i in states]
     columns = [Column("time", "time", "s")]
-    columns += [Column(i.signal, i.signal, units.get(i.signal.split("[")[0], "")) for i in inputs]
-    columns += [Column(v, f"{PLANT}.{v}", units.get("x", "")) for v in _indexed("x", n)]
-    columns += [Column(v, f"{CONTROLLER}.{v}", units.get(base, ""))
+    columns += [Column(i.signal, i.signal, units.get(i.signal, units.get(i.signal.split("[")[0], "")))
+                for i in inputs]
+    columns += [Column(v, f"{PLANT}.{v}", units.get(v, units.get("x", ""))) for v in _indexed("x", n)]
+    columns += [Column(v, f"{CONTROLLER}.{v}", units.get(v, units.get(base, "")))
                 for base in CONTROLLER_OUTPUTS for v in _indexed(base, m)]
     return System(
         name=name, step=float(plant_period),
