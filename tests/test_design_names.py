@@ -206,3 +206,23 @@ def test_output_must_be_a_state(tmp_path: Path, capsys: pytest.CaptureFixture[st
     stderr = capsys.readouterr().err
     assert len(stderr.strip().splitlines()) == 1 and "[scenario] output" in stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_unnamed_design_declares_no_units_and_bad_element_overrides_fail(tmp_path: Path) -> None:
+    """A design without names and units generates FMUs without unit attributes or UnitDefinitions (as before);
+    element overrides of the wrong length, or on a scalar, are refused naming the file and variable."""
+    sys.path.insert(0, str(ROOT))
+    import build_fmu
+
+    codegen = build_fmu._codegen
+    for template, identifier, sizes, overrides in build_fmu.design_models(_unnamed(tmp_path)):
+        model = codegen.load_model(ROOT / "fmu_src" / template / "model.toml", sizes, overrides)
+        for text in (codegen.render_model_description(model, "{0}"), codegen.render_model_description_fmi3(model,
+                                                                                                           "{0}")):
+            assert "UnitDefinitions" not in text and " unit=" not in text, identifier
+        assert model.scalars()[0].description.endswith(("x[1]: x1", "u[1]: u1"))  # the default names describe it
+    path = ROOT / "fmu_src" / "design_plant" / "model.toml"
+    with pytest.raises(codegen.ModelDefinitionError, match=r"variable #1 \(u\): 2 units for 1 elements"):
+        codegen.load_model(path, {"n": 3, "m": 1}, {"elements": {"u": {"units": ["V", "A"]}}})
+    with pytest.raises(codegen.ModelDefinitionError, match=r"no variables named \['y'\]"):
+        codegen.load_model(path, {"n": 3, "m": 1}, {"elements": {"y": {"units": ["V"]}}})
