@@ -79,7 +79,8 @@ def element_overrides(design: Design, descriptions: dict[str, str]) -> dict[str,
     out = {}
     for base, text in descriptions.items():
         element_units, element_names = units(design, base), names(design, base)
-        parts = [label(n, u) if base not in UNITLESS else f"for input {n}" for n, u in zip(element_names, element_units)]
+        parts = [label(n, u) if base not in UNITLESS else f"for input {n}"
+                 for n, u in zip(element_names, element_units)]
         out[base] = {"units": element_units,
                      "descriptions": [f"{text}; {base}[{k}]: {p}" for k, p in enumerate(parts, start=1)],
                      "description": f"{text}; elements: {', '.join(parts)}"}

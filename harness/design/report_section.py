@@ -50,7 +50,7 @@ def run_all(dist: Path, names: list[str] | None = None) -> list[DesignRun]:
 
 def figure(runs: list[DesignRun], path: Path) -> None:
     """Relative state errors e_i / max|e_i|, inputs u_j and sliding functions s_j against time, one column per
-    variant."""
+    variant; legends with the design's state and input names and units."""
     fig, axes = plt.subplots(3, len(runs), figsize=(5.5 * len(runs), 7.5), sharex=True, squeeze=False)
     for col, run in enumerate(runs):
         rec, design = run.recording, run.scenario.design
@@ -58,10 +58,13 @@ def figure(runs: list[DesignRun], path: Path) -> None:
         for i in range(1, design.n + 1):
             e = rec.columns[f"x[{i}]"][:rec.rows] - rec.columns[f"x_ref[{i}]"][:rec.rows]
             peak = np.abs(e).max()
-            axes[0, col].plot(t, e / peak if peak > 0 else e, lw=1, label=f"e{i} / {peak:.3g}")
+            unit = f" {design.state_units[i - 1]}" if design.state_units[i - 1] else ""
+            axes[0, col].plot(t, e / peak if peak > 0 else e, lw=1,
+                              label=f"{design.state_names[i - 1]} error / {peak:.3g}{unit}")
         for j in range(1, design.m + 1):
-            axes[1, col].plot(t, rec.columns[f"u[{j}]"][:rec.rows], lw=0.8, label=f"u{j}")
-            axes[2, col].plot(t, rec.columns[f"s[{j}]"][:rec.rows], lw=0.8, label=f"s{j}")
+            unit = f" [{design.input_units[j - 1]}]" if design.input_units[j - 1] else ""
+            axes[1, col].plot(t, rec.columns[f"u[{j}]"][:rec.rows], lw=0.8, label=f"{design.input_names[j - 1]}{unit}")
+            axes[2, col].plot(t, rec.columns[f"s[{j}]"][:rec.rows], lw=0.8, label=f"s{j} ({design.input_names[j - 1]})")
         law = "SMC (fuzzy_mode 0)" if run.variant == "smc" else f"design law: fuzzy '{design.fuzzy_law}'"
         axes[0, col].set_title(law, fontsize=9)
         for row, label in enumerate(("relative error", "u", "s")):
@@ -95,9 +98,10 @@ def section(runs: list[DesignRun], figures: dict[str, str]) -> str:
              "(`python build_fmu.py --design designs/NAME.toml`) and run on its scenario in `designs/scenarios/` by "
              "the generic master, with plain SMC (fuzzy_mode 0) and with the design file's fuzzy law. The plant is "
              "the design's linear model (1), integrated exactly; settling and reaching are defined in "
-             "`harness/design/metrics.py` (settling, overshoot and steady-state error of the scenario's output of interest: "
-             "settled within 2 % of its step of where each transient ends, overshoot in % of the step, the mean error "
-             "over the last 10 % of the run; reaching: |phi| within its boundary layer or 1 % of its largest value).", ""]
+             "`harness/design/metrics.py` (settling, overshoot and steady-state error of the scenario's output of "
+             "interest: settled within 2 % of its step of where each transient ends, overshoot in % of the step, the "
+             "mean error over the last 10 % of the run; reaching: |phi| within its boundary layer or 1 % of its "
+             "largest value).", ""]
     by_scenario: dict[str, list[DesignRun]] = {}
     for run in runs:
         by_scenario.setdefault(run.scenario.name, []).append(run)
