@@ -95,7 +95,10 @@ def cmd_run_design(args: argparse.Namespace) -> int:
     use_fmi_version(args.fmi)
     scenario = load_design_scenario(args.scenario)
     dist = dist_dir()
-    for name in (scenario.design.name, f"{scenario.design.name}_plant"):
+    plant = scenario.plant_fmu  # a plant FMU of the user's, or None: the design's linear plant
+    for note in plant.notes if plant is not None else ():
+        print(f"note: {note}", file=sys.stderr)
+    for name in (scenario.design.name,) + (() if plant is not None else (f"{scenario.design.name}_plant",)):
         path = versioned_path(dist / f"{name}.fmu")
         if not path.is_file():
             raise InputError(f"{path} is missing: build the design's FMUs with `fsmc-harness build --design "

@@ -10,6 +10,11 @@ controller start-value overrides. The system it runs is the design's loop, made 
 
 with the plant first at each t_k (its x has no direct feedthrough), and x, the controller's outputs and the
 exogenous signals recorded.
+
+`[plant] fmu` puts a plant FMU of the user's (any FMI 2.0 or 3.0 Co-Simulation FMU) in place of the design's
+linear plant: its outputs `states` are x[1..n], its inputs `inputs` take u[1..m], `start` gives its start values
+(checked by harness.design.plant_fmu); w is then not connected (`[disturbance]` must be none), the columns are the
+same but for w[i], and the recorded x at t_0 must be `[initial] x0`.
 """
 from __future__ import annotations
 
@@ -26,6 +31,7 @@ from harness.inputs.schema import Strict, load_toml
 from harness.simulation.master import Master, Recording
 from harness.simulation import design_system as designs
 from harness.simulation.system import System
+from harness.design.plant_fmu import PlantFmu, check_plant_fmu
 from harness.design.synthesis import Design, load_design
 
 ROOT = paths.ROOT
@@ -71,12 +77,23 @@ class DisturbanceTable(Strict):
 
 
 class PlantTable(Strict):
-    """[plant]: the plant the controller meets (default: the nominal one of the design)."""
+    """[plant]: the plant the controller meets (default: the nominal one of the design; or a plant FMU of yours)."""
 
     A: list[list[float]] | None = Field(None, description="n x n, instead of the nominal A")
     B: list[list[float]] | None = Field(None, description="n x m, instead of the nominal B")
     A_scale: list[list[float]] | None = Field(None, description="n x n factors applied to the nominal A entry-wise")
     B_scale: list[list[float]] | None = Field(None, description="n x m factors applied to the nominal B entry-wise")
+    fmu: str | None = Field(None, min_length=1, description="a plant FMU of yours (FMI 2.0 or 3.0 Co-Simulation) "
+                            "instead of the design's linear plant: its path, relative to this scenario file or "
+                            "absolute; not with A, B, A_scale, B_scale, nor a [disturbance] (w reaches the design's "
+                            "plant only)")
+    states: list[str] | None = Field(None, description="with fmu: the FMU's n output variables that are x[1..n], "
+                                     "in order (causality output, Real/Float64, no direct feedthrough from the "
+                                     "inputs, units as the design's state_units where both declare one)")
+    inputs: list[str] | None = Field(None, description="with fmu: the FMU's m input variables that take u[1..m], "
+                                     "in order (causality input, Real/Float64, units as the design's input_units)")
+    start: dict[str, float] | None = Field(None, description="with fmu: start values of the FMU's parameters, "
+                                           "inputs or states by name, set before initialization")
 
 
 class DesignScenarioFile(Strict):
@@ -101,6 +118,7 @@ class DesignScenario:
     x0: np.ndarray
     A: np.ndarray
     B: np.ndarray
+    plant_fmu: PlantFmu | None = None
 
     @property
     def name(self) -> str:
@@ -138,12 +156,23 @@ class DesignScenario:
         return out
 
     def start_values(self) -> dict[str, dict[str, float | int]]:
-        """Start values per component: the plant's A, B, x0 and the controller's overrides."""
+        """Start values per component: the plant's A, B, x0 (a plant FMU's: its `start`) and the controller's
+        overrides."""
+        if self.plant_fmu is not None:
+            return {"plant": dict(self.plant_fmu.start), "controller": dict(self.raw.controller)}
         n, m = self.design.n, self.design.m
         plant = {f"x0[{i + 1}]": float(self.x0[i]) for i in range(n)}
         plant.update({f"A[{i + 1},{k + 1}]": float(self.A[i, k]) for i in range(n) for k in range(n)})
         plant.update({f"B[{i + 1},{j + 1}]": float(self.B[i, j]) for i in range(n) for j in range(m)})
         return {"plant": plant, "controller": dict(self.raw.controller)}
+
+
+def scenario_system(scenario: DesignScenario) -> System:
+    """The system a design scenario runs: the design's loop, with the plant FMU of `[plant] fmu` if it names one."""
+    run = scenario.raw.scenario
+    system = design_system(scenario.design, run.plant_step, run.controller_period)
+    plant = scenario.plant_fmu
+    return system if plant is None else designs.plant_fmu_system(system, str(plant.path), plant.states, plant.inputs)
 
 
 def design_system(design: Design, plant_step: float, controller_period: float) -> System:
@@ -183,6 +212,10 @@ def load_design_scenario(name_or_path: str | Path) -> DesignScenario:
     if raw.disturbance.kind == "step":
         _vector(path, "[disturbance] value", raw.disturbance.value, n)
     plant = raw.plant
+    plant_fmu = _plant_fmu(path, design, raw) if plant.fmu is not None else None
+    if plant_fmu is None and (plant.states, plant.inputs, plant.start) != (None, None, None):
+        raise InputError(f"{path}: [plant] states, inputs and start name variables of a plant FMU: give "
+                         "[plant] fmu, or leave them out")
     if plant.A is not None and plant.A_scale is not None or plant.B is not None and plant.B_scale is not None:
         raise InputError(f"{path}: [plant]: give A or A_scale (B or B_scale), not both")
     A = _matrix(path, "[plant] A", plant.A, (n, n)) if plant.A is not None else design.A.copy()
@@ -192,17 +225,46 @@ def load_design_scenario(name_or_path: str | Path) -> DesignScenario:
     if plant.B_scale is not None:
         B = B * _matrix(path, "[plant] B_scale", plant.B_scale, (n, m))
     design_system(design, raw.scenario.plant_step, raw.scenario.controller_period)  # the rates must fit
-    return DesignScenario(path=path, raw=raw, design=design, x0=x0, A=A, B=B)
+    return DesignScenario(path=path, raw=raw, design=design, x0=x0, A=A, B=B, plant_fmu=plant_fmu)
+
+
+def _plant_fmu(path: Path, design: Design, raw: DesignScenarioFile) -> PlantFmu:
+    """The checked [plant] fmu (InputError if a linear-plant key or a disturbance comes with it)."""
+    plant = raw.plant
+    linear = [key for key in ("A", "B", "A_scale", "B_scale") if getattr(plant, key) is not None]
+    if linear:
+        raise InputError(f"{path}: [plant]: fmu replaces the design's linear plant; {', '.join(linear)} "
+                         "(perturbations of that plant) cannot come with it")
+    if raw.disturbance.kind != "none":
+        raise InputError(f"{path}: [disturbance] kind = \"{raw.disturbance.kind}\": w enters the design's linear "
+                         "plant only; with [plant] fmu the plant is yours (model its disturbance in the FMU), so "
+                         "give kind = \"none\"")
+    return check_plant_fmu(path, design, plant.fmu, plant.states, plant.inputs, plant.start)
 
 
 def run_design_scenario(scenario: DesignScenario, dist: Path,
                         controller: dict[str, float | int] | None = None) -> Recording:
     """Run a design scenario on dist/<design>.fmu and dist/<design>_plant.fmu (extra controller overrides on top
     of the scenario's). An FMI failure mid-run returns the rows so far with the error."""
-    run = scenario.raw.scenario
-    system = design_system(scenario.design, run.plant_step, run.controller_period)
+    system = scenario_system(scenario)
     starts = scenario.start_values()
     starts["controller"].update(controller or {})
     times = scenario.times()
+    signals = {name: values for name, values in scenario.signals(times).items() if name in system.signals}
     with Master.load(system, dist) as master:
-        return master.run(times, scenario.signals(times), starts)
+        rec = master.run(times, signals, starts)
+    if scenario.plant_fmu is not None and rec.rows:
+        _check_initial_state(scenario, system, rec)
+    return rec
+
+
+def _check_initial_state(scenario: DesignScenario, system: System, rec: Recording) -> None:
+    """InputError unless a plant FMU's recorded states at t_0 are the scenario's x0 (to 1e-9 relative): x0 is the
+    design's initial state, a plant FMU's comes from its own start values."""
+    plant = scenario.plant_fmu
+    column = {c.source: c.name for c in system.columns}
+    x = np.array([rec.columns[column[f"{designs.PLANT}.{name}"]][0] for name in plant.states])
+    if not np.allclose(x, scenario.x0, rtol=1e-9, atol=1e-12):
+        raise InputError(f"{scenario.path}: [initial] x0 = {scenario.x0.tolist()}, but {plant.path.name} starts at "
+                         f"{', '.join(f'{n} = {v:.6g}' for n, v in zip(plant.states, x))}: set its initial state "
+                         "with [plant] start, or x0 to match")

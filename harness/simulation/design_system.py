@@ -12,16 +12,21 @@ plant before it steps. The plant communicates every `plant_period`, the controll
 integer multiple). Recorded: time, the exogenous signals, x[i] and every controller output. The plant's dx[i]
 depends on u directly and u arrives after the plant's outputs are read, so it is not recorded (it would be the
 derivative at the previous sample's u).
+
+`plant_fmu_system` puts a plant FMU of the user's in place of NAME_plant.fmu: its outputs `states` take the place
+of x[i], its inputs `inputs` that of u[j]; w is not connected (the user's plant has its own disturbances), the
+columns are the same but for w[i].
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from harness.simulation.ssd import render_ssd
 from harness.simulation.system import Column, Component, Connection, Input, Port, System, to_toml
 
-__all__ = ["CONTROLLER", "PLANT", "CONTROLLER_OUTPUTS", "design_system", "write_system"]
+__all__ = ["CONTROLLER", "PLANT", "CONTROLLER_OUTPUTS", "design_system", "plant_fmu_system", "write_system"]
 
 CONTROLLER, PLANT = "controller", "plant"
 CONTROLLER_OUTPUTS = ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi")
@@ -62,6 +67,32 @@ def design_system(name: str, n: int, m: int, plant_period: float, controller_per
                     Component(CONTROLLER, f"{name}.fmu", int(round(ratio)), CONTROLLER)),
         connections=tuple(connections), inputs=tuple(inputs), columns=tuple(columns),
         outputs=tuple(_indexed("x", n) + _indexed("u", m)))
+
+
+def plant_fmu_system(system: System, fmu: str, states: Sequence[str], inputs: Sequence[str]) -> System:
+    """A design's system (design_system) with the plant FMU `fmu` (a path: loaded as it is) in place of the
+    design's plant: plant.x[i] becomes plant.<states[i-1]>, plant.u[j] plant.<inputs[j-1]>; the w[i] inputs and
+    their columns are dropped; the plant's outputs are declared states (Component.outputs_are_states: an output
+    without a dependency list is taken not to depend on u)."""
+    rename = {f"x[{i}]": name for i, name in enumerate(states, start=1)}
+    rename.update({f"u[{j}]": name for j, name in enumerate(inputs, start=1)})
+
+    def port(p: Port) -> Port:
+        return Port(p.component, rename.get(p.variable, p.variable)) if p.component == PLANT else p
+
+    def source(text: str) -> str:
+        return str(port(Port.parse(text))) if "." in text else text
+
+    kept = tuple(i for i in system.inputs if i.target.component != PLANT)
+    signals = {i.signal for i in kept}
+    columns = tuple(dataclasses.replace(c, source=source(c.source)) for c in system.columns
+                    if "." in c.source or c.source == "time" or c.source in signals)
+    components = tuple(dataclasses.replace(c, fmu=str(fmu), outputs_are_states=True) if c.name == PLANT else c
+                       for c in system.components)
+    return dataclasses.replace(
+        system, description=f"{system.description}; the plant is {Path(fmu).name}", components=components,
+        connections=tuple(Connection(port(c.source), port(c.target)) for c in system.connections), inputs=kept,
+        columns=columns, outputs=tuple(o for o in system.outputs if o in {c.name for c in columns}))
 
 
 def write_system(system: System, toml_path: Path | None = None, ssd_path: Path | None = None,

@@ -109,8 +109,9 @@ def read_fmu_description(path: Path) -> ModelDescription:
 class Fmu:
     """One instantiated FMI 2.0 or FMI 3.0 Co-Simulation FMU, addressed by variable name."""
 
-    def __init__(self, path: Path, instance_name: str) -> None:
-        path = versioned_path(path)
+    def __init__(self, path: Path, instance_name: str, versioned: bool = True) -> None:
+        """Load `path` (versioned: the twin of the FMI version chosen by use_fmi_version; else the file as named)."""
+        path = versioned_path(path) if versioned else Path(path)
         self.path = Path(path)
         self.model_description = read_fmu_description(self.path)
         self.identifier = self.model_description.coSimulation.modelIdentifier

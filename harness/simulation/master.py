@@ -143,10 +143,11 @@ def recorded_units(system: System, fmus: Mapping[str, object]) -> dict[str, str]
 def _feeds_through(system: System, link: Connection, description: object) -> str | None:
     """The first output of link's target component that the master reads and that depends directly on link's
     input (ModelStructure in FMI 2.0 names, harness.simulation.fmi3_elements.scalar_outputs; no dependencies attribute means
-    all inputs), or None."""
+    all inputs, or none for a component whose outputs_are_states), or None."""
     read = set(_read_outputs(system, link.target.component))
+    states = system.component(link.target.component).outputs_are_states
     for name, deps in scalar_outputs(description):
-        if name in read and (deps is None or link.target.variable in deps):
+        if name in read and (deps is None and not states or deps is not None and link.target.variable in deps):
             return name
     return None
 
@@ -276,11 +277,13 @@ class Master:
 
     @classmethod
     def load(cls, system: System, dist: Path) -> "Master":
-        """Instantiate every component's FMU from dist/<fmu> (freed again if one fails)."""
+        """Instantiate every component's FMU from dist/<fmu> (the FMI version's twin, harness.simulation.fmu), or
+        from its path if the system names it by path (as it is); freed again if one fails."""
         fmus: dict[str, Fmu] = {}
         try:
             for component in system.components:
-                fmus[component.name] = Fmu(Path(dist) / component.fmu, component.name)
+                path = Path(component.fmu).expanduser() if component.by_path else Path(dist) / component.fmu
+                fmus[component.name] = Fmu(path, component.name, versioned=not component.by_path)
             return cls(system, fmus)
         except BaseException:
             for fmu in fmus.values():

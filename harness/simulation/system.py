@@ -18,6 +18,13 @@ harness/systems/excavator_axis.toml) or from an SSP 1.0 SystemStructureDescripti
     ratio = 1                    # communication period in steps h (or: period = 0.001, a multiple of step)
     start_values = "plant"       # the scenario table that holds this component's start values
 
+A component's `fmu` without a folder ("hydraulic_axis.fmu") is a file of the dist folder (and under --fmi 3 its
+twin in dist/fmi3/); with one ("./MyPlant.fmu", "fmus/plant.fmu", "/abs/plant.fmu", "~/plant.fmu") it is that
+file, relative to the wiring file, loaded as it is whatever the FMI version chosen. `outputs_are_states = true`
+says that the outputs the master reads of that component are states: where its model description gives an output
+no dependency list (FMI 2.0: then it may depend on every input), the master takes it to depend on no input (a
+dependency list the FMU gives still counts).
+
     [wiring]
     connections = ["plant.x -> controller.x", "controller.u -> plant.u"]
     inputs = ["x_ref -> controller.x_ref"]   # exogenous signal -> component input
@@ -35,6 +42,7 @@ may be an FMI structured name such as `x[1]`). Every input has at most one sourc
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +55,7 @@ from harness.paths import SYSTEMS_DIR, input_file
 from harness.inputs.schema import Strict, load_toml
 
 __all__ = ["Port", "Component", "Connection", "Input", "Column", "System", "load_system", "system_from_data",
-           "to_toml", "named_system", "available_systems", "TIME", "ARROW", "SYSTEMS_DIR"]
+           "to_toml", "named_system", "available_systems", "fmu_by_path", "TIME", "ARROW", "SYSTEMS_DIR"]
 
 TIME = "time"
 """The record source (and column) holding the communication points t_k."""
@@ -82,6 +90,18 @@ class Component:
     fmu: str
     ratio: int = 1
     start_values: str | None = None
+    outputs_are_states: bool = False
+
+    @property
+    def by_path(self) -> bool:
+        """True if `fmu` names a file by path (absolute after load_system), not a file of the dist folder."""
+        return fmu_by_path(self.fmu)
+
+
+def fmu_by_path(fmu: str) -> bool:
+    """Whether a component's fmu names a file by path (a folder separator or a leading '~') rather than a file of
+    the dist folder."""
+    return "/" in fmu or "\\" in fmu or fmu.startswith("~")
 
 
 @dataclass(frozen=True)
@@ -242,12 +262,15 @@ class ComponentTable(Strict):
     """[[component]]: one FMU instance."""
 
     name: str = Field(description="instance name (no dot)")
-    fmu: str = Field(description="FMU file name in the dist folder")
+    fmu: str = Field(description="FMU file name in the dist folder, or a path (with a folder: './plant.fmu'), "
+                                 "relative to the wiring file or absolute")
     ratio: int | None = Field(None, ge=1, description="communication period in master steps (default 1)")
     period: float | None = Field(None, gt=0, allow_inf_nan=False,
                                  description="s, communication period (an integer multiple of step); "
                                              "instead of ratio")
     start_values: str | None = Field(None, description="the scenario table holding this component's start values")
+    outputs_are_states: bool = Field(False, description="the outputs read of this component are states: an output "
+                                     "without a dependency list is taken to depend on no input")
 
 
 class WiringTable(Strict):
@@ -304,7 +327,8 @@ def system_from_data(data: SystemFile) -> System:
         raise ValueError(f"[system] order = {order} must list every component exactly once "
                          f"({', '.join(entries)})")
     components = tuple(Component(name=n, fmu=entries[n].fmu, ratio=_ratio(entries[n], head.step),
-                                 start_values=entries[n].start_values) for n in order)
+                                 start_values=entries[n].start_values,
+                                 outputs_are_states=entries[n].outputs_are_states) for n in order)
     connections, inputs = [], []
     for text in data.wiring.connections:
         source, target = _split_arrow(text, "connection")
@@ -322,9 +346,13 @@ def load_system(path: Path) -> System:
     """Read and check a wiring file; one InputError line naming the file and what is wrong."""
     data = load_toml(Path(path), SystemFile)
     try:
-        return system_from_data(data)
+        system = system_from_data(data)
     except ValueError as exc:
         raise InputError(f"{path}: {exc}") from None
+    base = Path(path).resolve().parent
+    placed = tuple(dataclasses.replace(c, fmu=str((base / Path(c.fmu).expanduser()).resolve())) if c.by_path else c
+                   for c in system.components)
+    return dataclasses.replace(system, components=placed)
 
 
 def available_systems() -> list[str]:
@@ -378,6 +406,8 @@ def to_toml(system: System, header: str = "") -> str:
                   f"ratio = {component.ratio}"]
         if component.start_values is not None:
             lines.append(f"start_values = {_toml_value(component.start_values)}")
+        if component.outputs_are_states:
+            lines.append("outputs_are_states = true")
         lines.append("")
     lines += ["[wiring]", *_toml_list("connections", [str(c) for c in system.connections]),
               *_toml_list("inputs", [str(i) for i in system.inputs]), ""]
