@@ -83,6 +83,29 @@ def _no_cosimulation(folder: Path) -> None:
             zout.writestr(item, data)
 
 
+def _edit_motor(*replacements: tuple[str, str]):
+    """A preparation that rewrites DcMotor.fmu's modelDescription.xml in the folder (each old text must occur)."""
+    def prepare(folder: Path) -> None:
+        source, target = folder / "DcMotor.fmu", folder / "Edited.fmu"
+        with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = zin.read(item)
+                if item.filename == "modelDescription.xml":
+                    text = data.decode()
+                    for old, new in replacements:
+                        assert old in text, old
+                        text = text.replace(old, new, 1)
+                    data = text.encode()
+                zout.writestr(item, data)
+        target.replace(source)
+    return prepare
+
+
+CURRENT = '<ScalarVariable name="current" valueReference="2" causality="output">\n\t\t\t<Real unit="A"/>'
+THETA = '<ScalarVariable name="theta" valueReference="0" causality="output">\n\t\t\t<Real unit="rad"/>'
+R = '<ScalarVariable name="R" valueReference="4" causality="parameter" variability="fixed">'
+
+
 # (label, scenario text, design edit (old, new) or None, preparation of the folder or None, message)
 CASES = [
     ("fmu file missing", _with(DC, '"DcMotor.fmu"', '"Missing.fmu"'), None, None, "Missing.fmu: no such file"),
@@ -111,6 +134,18 @@ CASES = [
      "theta of DcMotor.fmu is in 'rad', the design dc_motor.toml declares 'deg'"),
     ("input unit differs", DC, ('input_units = ["V"]', 'input_units = ["mV"]'), None,
      "voltage of DcMotor.fmu is in 'V', the design dc_motor.toml declares 'mV'"),
+    ("state not Real", DC, None, _edit_motor((CURRENT, CURRENT.replace('causality="output">', 'causality="output" '
+                                                                    'variability="discrete">').replace(
+        '<Real unit="A"/>', "<Integer/>"))),
+     "current of DcMotor.fmu is Integer; the master connects Real (FMI 2.0) and Float64 (FMI 3.0) variables only"),
+    ("state unit of its declaredType differs", DC, None, _edit_motor(
+        ('<Unit name="A"/>', '<Unit name="A"/>\n\t\t<Unit name="deg"/>'),
+        ("</UnitDefinitions>", '</UnitDefinitions>\n\t<TypeDefinitions>\n\t\t<SimpleType name="Angle">\n\t\t\t'
+                               '<Real unit="deg"/>\n\t\t</SimpleType>\n\t</TypeDefinitions>'),
+        (THETA, THETA.replace('<Real unit="rad"/>', '<Real declaredType="Angle"/>'))),
+     "theta of DcMotor.fmu is in 'deg', the design dc_motor.toml declares 'rad'"),
+    ("start of a constant", DC + "start = { R = 1.0 }\n", None, _edit_motor((R, R.replace(
+        'causality="parameter" variability="fixed"', 'variability="constant"'))), "R of DcMotor.fmu is a constant"),
     ("start of an unknown variable", DC + "start = { theta0 = 1.0 }\n", None, None,
      "[plant] start: DcMotor.fmu has no variable 'theta0'"),
     ("start of a calculated output", DC + "start = { theta = 1.0 }\n", None, None,

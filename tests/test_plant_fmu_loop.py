@@ -161,3 +161,44 @@ def test_wiring_file_names_its_fmus_by_paths_relative_to_itself(walk: dict, tmp_
     expected = _csv(walk, "dc_motor_step").iloc[:51]
     for column in ("x[1]", "x[2]", "x[3]", "u[1]"):
         assert np.array_equal(rec.columns[column], expected[column].to_numpy()), column
+
+
+def test_fmi3_plant_fmu_by_path_gives_the_design_loop_bit_for_bit(tmp_path: Path) -> None:
+    """The design's own FMI 3.0 plant FMU named as a user's plant (states x[1..4], elements of its array output x;
+    input u[1]) runs the two-mass drive's step exactly as the design's loop does (FMI 2.0 plant), for 0.2 s
+    (before the scenario's disturbance step, which a plant FMU does not take)."""
+    from harness.design.scenario import load_design_scenario, run_design_scenario
+
+    shipped = (ROOT / "designs" / "scenarios" / "two_mass_drive_step.toml").read_text()
+    base = shipped.replace("duration = 3.0", "duration = 0.2").replace('design = "two_mass_drive"',
+                                                                        f'design = "{ROOT / "designs" / "two_mass_drive.toml"}"')
+    (tmp_path / "design.toml").write_text(base)
+    mine = base[:base.index("[disturbance]")] + (
+        f'[plant]\nfmu = "{ROOT / "dist" / "fmi3" / "two_mass_drive_plant.fmu"}"\n'
+        'states = ["x[1]", "x[2]", "x[3]", "x[4]"]\ninputs = ["u[1]"]\n')
+    (tmp_path / "fmu.toml").write_text(mine)
+    reference = run_design_scenario(load_design_scenario(tmp_path / "design.toml"), ROOT / "dist")
+    scenario = load_design_scenario(tmp_path / "fmu.toml")
+    assert scenario.plant_fmu is not None and scenario.plant_fmu.notes == ()  # FMI 3.0 dependencies were read
+    rec = run_design_scenario(scenario, ROOT / "dist")
+    assert rec.complete and reference.complete and rec.rows == reference.rows == 201
+    assert set(reference.columns) - set(rec.columns) == {"w[1]", "w[2]", "w[3]", "w[4]"}
+    for name, values in rec.columns.items():
+        assert np.array_equal(values, reference.columns[name]), name
+    assert np.abs(rec.columns["x[1]"]).max() > 0.01  # it moved
+
+
+def test_fmi_3_option_changes_only_the_controller(walk: dict, tmp_path: Path) -> None:
+    """run-design --fmi 3 loads the controller's FMI 3.0 twin and the plant FMU as it is (pythonfmu's FMI 2.0):
+    the same samples as with --fmi 2."""
+    folder = walk["work"] / "my_motor"
+    text = (folder / "step.toml").read_text().replace("duration = 0.5", "duration = 0.05")
+    text = text.replace('fmu = "fmus/DcMotor.fmu"', f'fmu = "{folder / "fmus" / "DcMotor.fmu"}"')
+    (tmp_path / "step.toml").write_text(text.replace('design = "dc_motor.toml"',
+                                                     f'design = "{folder / "dc_motor.toml"}"'))
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "fsmc-harness"), "run-design", "step.toml", "--fmi", "3",
+                           "--dist", str(folder / "fmus"), "--out", "out"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    short = pd.read_csv(tmp_path / "out" / "design_runs" / "dc_motor_step_design.csv")
+    assert len(short) == 51 and short.equals(_csv(walk, "dc_motor_step").iloc[:51].reset_index(drop=True))
