@@ -148,6 +148,7 @@ CASES = [
         'causality="parameter" variability="fixed"', 'variability="constant"'))), "R of DcMotor.fmu is a constant"),
     ("start of an unknown variable", DC + "start = { theta0 = 1.0 }\n", None, None,
      "[plant] start: DcMotor.fmu has no variable 'theta0'"),
+    ("start not finite", DC + "start = { theta_0 = nan }\n", None, None, "theta_0 = nan is not a finite number"),
     ("start of a calculated output", DC + "start = { theta = 1.0 }\n", None, None,
      "theta of DcMotor.fmu is calculated"),
     ("state with direct feedthrough", TWO_MASS.format(fmu=DIST / "two_mass_drive_plant.fmu",

@@ -86,7 +86,8 @@ def test_motor_loop_reaches_the_step_within_the_friction_band(walk: dict) -> Non
     assert list(motor.columns) == [c for c in linear.columns if not c.startswith("w[")]
     current = motor["x[3]"].to_numpy()
     assert np.abs(current).max() <= p["i_max"] + 1e-12
-    assert np.abs(current).max() >= p["i_max"] - 1e-9  # the limit was active
+    held = motor["time"][np.abs(current) >= p["i_max"] - 1e-9].to_numpy()
+    assert len(held) > 0  # the limit was active
     assert np.abs(linear["x[3]"]).max() > 1.2 * p["i_max"]  # the linear plant has none
     e_end = motor["x[1]"].iloc[-1] - 1.0
     s_end = motor["s[1]"].iloc[-1]
@@ -98,8 +99,10 @@ def test_motor_loop_reaches_the_step_within_the_friction_band(walk: dict) -> Non
     assert abs(linear["x[1]"].iloc[-1] - 1.0) < 1e-6
     # the numbers docs/your-plant.md states
     text = PAGE.read_text(encoding="utf-8")
+    text = text.replace("\n", " ")
     assert f"{abs(e_end):.4f} rad short" in text and f"peaks at {np.abs(linear['x[3]']).max():.2f} A" in text
-    assert f"(0.1 A + {abs(s_end):.4f} A)/{p['c1']:g} A/rad" in text
+    assert f"({p['T_c'] / p['K']:g} A + {abs(s_end):.4f} A)/{p['c1']:g} A/rad" in text
+    assert f"held at its 2 A limit from {held[0] * 1e3:.0f} to {held[-1] * 1e3:.0f} ms" in text
 
 
 def test_metrics_are_printed_for_both_runs(walk: dict) -> None:
@@ -202,3 +205,23 @@ def test_fmi_3_option_changes_only_the_controller(walk: dict, tmp_path: Path) ->
     assert proc.returncode == 0, proc.stderr
     short = pd.read_csv(tmp_path / "out" / "design_runs" / "dc_motor_step_design.csv")
     assert len(short) == 51 and short.equals(_csv(walk, "dc_motor_step").iloc[:51].reset_index(drop=True))
+
+
+def test_wiring_file_fmu_names_and_paths(tmp_path: Path) -> None:
+    """A component's fmu without a folder stays a file name of the dist folder; with one it becomes the absolute
+    path relative to the wiring file ('~' expanded); outputs_are_states is read and written back."""
+    from harness.simulation.system import load_system, to_toml
+
+    (tmp_path / "sub").mkdir()
+    wiring = tmp_path / "sub" / "loop.toml"
+    wiring.write_text('[system]\nname = "s"\nstep = 0.001\n\n[[component]]\nname = "a"\nfmu = "plain.fmu"\n\n'
+                      '[[component]]\nname = "b"\nfmu = "../fmus/b.fmu"\noutputs_are_states = true\n\n'
+                      '[[component]]\nname = "c"\nfmu = "~/c.fmu"\n')
+    system = load_system(wiring)
+    a, b, c = system.components
+    assert (a.fmu, a.by_path, a.outputs_are_states) == ("plain.fmu", False, False)
+    assert (b.fmu, b.by_path, b.outputs_are_states) == (str(tmp_path / "fmus" / "b.fmu"), True, True)
+    assert c.fmu == str(Path("~/c.fmu").expanduser().resolve()) and c.by_path
+    again = tmp_path / "again.toml"
+    again.write_text(to_toml(system))
+    assert load_system(again) == system

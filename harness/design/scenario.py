@@ -244,8 +244,9 @@ def _plant_fmu(path: Path, design: Design, raw: DesignScenarioFile) -> PlantFmu:
 
 def run_design_scenario(scenario: DesignScenario, dist: Path,
                         controller: dict[str, float | int] | None = None) -> Recording:
-    """Run a design scenario on dist/<design>.fmu and dist/<design>_plant.fmu (extra controller overrides on top
-    of the scenario's). An FMI failure mid-run returns the rows so far with the error."""
+    """Run a design scenario on dist/<design>.fmu and dist/<design>_plant.fmu, or the scenario's plant FMU (extra
+    controller overrides on top of the scenario's). An FMI failure mid-run returns the rows so far with the error;
+    a plant FMU whose recorded states at t_0 are not [initial] x0 is an InputError."""
     system = scenario_system(scenario)
     starts = scenario.start_values()
     starts["controller"].update(controller or {})
