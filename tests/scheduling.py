@@ -54,6 +54,10 @@ COST = {
     "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 8, "test_design_robustness.py::test_fuzz_design*": 8,
     "test_bad_input.py::test_missing_fmu_is_rebuilt_with_a_note": 15, "test_design_oracle.py": 10,
     "test_operating_point.py": 20, "test_load_frequency_area.py": 5,
+    # the installed tool (a wheel into a fresh venv, once per module), files anywhere, the README's commands
+    "test_install.py": 47, "test_files_anywhere.py": 37, "test_docs_commands.py": 20, "test_report_html.py": 10,
+    "test_design_names.py": 15,
+    "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
 }
 
 

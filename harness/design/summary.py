@@ -13,6 +13,10 @@ def _matrix_text(name: str, M: np.ndarray) -> list[str]:
     return [f"{name} ({M.shape[0]} x {M.shape[1]}):", *rows]
 
 
+def _named(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit else f"{name} (unit-less)"
+
+
 def pole_errors(design: Design) -> list[tuple[complex, complex, float]]:
     """Each requested sliding pole, the nearest achieved eigenvalue of A - B K_E (one to one) and |difference|."""
     if design.requested_poles is None:
@@ -27,6 +31,10 @@ def summary(design: Design, at: np.ndarray | None = None) -> str:
     """The text the design command prints: sizes, C, K_E, CB, eigenvalues, a switching gain, the bounds."""
     n, m = design.n, design.m
     lines = [f"design '{design.name}' ({design.path}): n = {n} states, m = {m} inputs", design.description, ""]
+    lines += ["states x: " + ", ".join(f"x[{i}] = {_named(name, unit)}" for i, (name, unit) in
+                                       enumerate(zip(design.state_names, design.state_units), start=1)),
+              "inputs u: " + ", ".join(f"u[{j}] = {_named(name, unit)}" for j, (name, unit) in
+                                       enumerate(zip(design.input_names, design.input_units), start=1)), ""]
     if np.any(design.x_op) or np.any(design.u_op):
         lines += [f"operating point: x_op = {design.x_op.tolist()}, u_op = {design.u_op.tolist()} (A, B act on "
                   "x - x_op, u - u_op; u = u_op + the law, |u| <= u_max)", ""]
