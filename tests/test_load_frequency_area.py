@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmu_helpers import DIST, FMUInstance
+from fmu_helpers import DIST, FMUInstance, ROOT
+from harness.design.scenario import load_design_scenario, run_design_scenario
 from harness.study.load_frequency import run_variant, variant_metrics
 
 H, STEP = 5.0, 0.01
@@ -124,3 +125,18 @@ def test_the_nonlinearities_in_the_closed_loop(loop_metrics: dict[str, dict[str,
     assert linear["late_amplitude"] < 1e-8
     assert backlash["nadir"] == pytest.approx(linear["nadir"], rel=0.01)
     assert both["nadir"] == pytest.approx(grc["nadir"], rel=0.01)
+
+
+@pytest.mark.parametrize("name", ["step_load_linear", "step_load"])
+def test_design_scenario_on_the_plant_fmu(name: str) -> None:
+    """designs/examples/load_frequency_area/: the same loop as a design scenario with [plant] fmu (the load from
+    t = 0 as the FMU's start value), what `fsmc-harness run-design` runs: linear, the frequency returns to zero and
+    the turbine carries the load; both nonlinearities on, it does not within the 30 s."""
+    scenario = load_design_scenario(ROOT / "designs" / "examples" / "load_frequency_area" / f"{name}.toml")
+    rec = run_design_scenario(scenario, DIST)
+    assert rec.complete, rec.error
+    d_omega, dP_m = rec.columns["x[1]"][rec.rows - 1], rec.columns["x[2]"][rec.rows - 1]  # the FMI names
+    if name == "step_load_linear":
+        assert abs(d_omega) < 1e-9 and dP_m == pytest.approx(0.2, abs=1e-6)
+    else:
+        assert d_omega < -0.1 and dP_m < 0.06
