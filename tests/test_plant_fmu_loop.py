@@ -84,23 +84,23 @@ def test_motor_loop_reaches_the_step_within_the_friction_band(walk: dict) -> Non
     motor, linear = _csv(walk, "dc_motor_step"), _csv(walk, "dc_motor_step_linear")
     p = _motor_numbers(walk)
     assert list(motor.columns) == [c for c in linear.columns if not c.startswith("w[")]
-    current = motor["x[3]"].to_numpy()
+    current = motor["x[current]"].to_numpy()
     assert np.abs(current).max() <= p["i_max"] + 1e-12
     held = motor["time"][np.abs(current) >= p["i_max"] - 1e-9].to_numpy()
     assert len(held) > 0  # the limit was active
-    assert np.abs(linear["x[3]"]).max() > 1.2 * p["i_max"]  # the linear plant has none
-    e_end = motor["x[1]"].iloc[-1] - 1.0
-    s_end = motor["s[1]"].iloc[-1]
+    assert np.abs(linear["x[current]"]).max() > 1.2 * p["i_max"]  # the linear plant has none
+    e_end = motor["x[theta]"].iloc[-1] - 1.0
+    s_end = motor["s[voltage]"].iloc[-1]
     band = (p["T_c"] / p["K"] + abs(s_end)) / p["c1"]
     assert 0.005 < abs(e_end) <= band * (1 + 1e-6), (e_end, band)
-    assert abs(motor["x[2]"].iloc[-1]) < 1e-6  # at rest (stuck)
+    assert abs(motor["x[omega]"].iloc[-1]) < 1e-6  # at rest (stuck)
     late = motor["time"] >= 0.2
-    assert np.abs(motor["x[1]"][late] - 1.0).max() < 0.03
-    assert abs(linear["x[1]"].iloc[-1] - 1.0) < 1e-6
+    assert np.abs(motor["x[theta]"][late] - 1.0).max() < 0.03
+    assert abs(linear["x[theta]"].iloc[-1] - 1.0) < 1e-6
     # the numbers docs/your-plant.md states
     text = PAGE.read_text(encoding="utf-8")
     text = text.replace("\n", " ")
-    assert f"{abs(e_end):.4f} rad short" in text and f"peaks at {np.abs(linear['x[3]']).max():.2f} A" in text
+    assert f"{abs(e_end):.4f} rad short" in text and f"peaks at {np.abs(linear['x[current]']).max():.2f} A" in text
     assert f"({p['T_c'] / p['K']:g} A + {abs(s_end):.4f} A)/{p['c1']:g} A/rad" in text
     assert f"held at its 2 A limit from {held[0] * 1e3:.0f} to {held[-1] * 1e3:.0f} ms" in text
 
@@ -110,7 +110,7 @@ def test_metrics_are_printed_for_both_runs(walk: dict) -> None:
         out = _run(walk, needle)[1]
         settling = float(re.search(r"settling_time +([0-9.]+) s", out).group(1))
         assert 0.05 < settling < 0.3, out
-        assert f"Settling time {settling:.3f} s" in PAGE.read_text() or f"{settling:.3f} s on the" in PAGE.read_text()
+        assert f"{settling:.3f} s on the" in " ".join(PAGE.read_text().split())
 
 
 def test_fmu_without_dependency_lists_runs_with_a_note(walk: dict, tmp_path: Path) -> None:
@@ -162,8 +162,9 @@ def test_wiring_file_names_its_fmus_by_paths_relative_to_itself(walk: dict, tmp_
         rec = master.run(times, signals, scenario.start_values())
     assert rec.complete, rec.error
     expected = _csv(walk, "dc_motor_step").iloc[:51]
-    for column in ("x[1]", "x[2]", "x[3]", "u[1]"):
-        assert np.array_equal(rec.columns[column], expected[column].to_numpy()), column
+    named = {"x[1]": "x[theta]", "x[2]": "x[omega]", "x[3]": "x[current]", "u[1]": "u[voltage]"}  # CSV names
+    for column, csv_column in named.items():
+        assert np.array_equal(rec.columns[column], expected[csv_column].to_numpy()), column
 
 
 def test_fmi3_plant_fmu_by_path_gives_the_design_loop_bit_for_bit(tmp_path: Path) -> None:
