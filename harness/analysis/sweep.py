@@ -14,6 +14,7 @@ import pandas as pd
 from harness.analysis.endstops import end_stop_contact
 from harness.simulation.excavator import DIST, ClosedLoop, RunResult
 from harness.analysis.metrics import METRIC_UNITS, compute_metrics
+from harness.analysis.robust_set import Plant, check_limits, relative_box, vertex_plants
 from harness.output.progress import progress_bar
 from harness.output.results import atomic_write, write_csv_metadata
 from harness.inputs.scenarios import Scenario, Sweep
@@ -96,6 +97,69 @@ def nominal_parameters(names: tuple[str, ...], dist: Path = DIST) -> dict[str, f
         plant.close()
 
 
+def parameter_limits(names: tuple[str, ...], dist: Path = DIST) -> dict[str, tuple[float | None, float | None]]:
+    """(min, max) of each named plant parameter the plant FMU declares (None where it declares none); names the
+    FMU does not have are left out."""
+    plant = Fmu(dist / "hydraulic_axis.fmu", "limits")
+    try:
+        out = {}
+        for name in names:
+            var = plant.variables.get(name)
+            if var is not None:
+                out[name] = tuple(None if v in (None, "") else float(v) for v in (var.min, var.max))
+        return out
+    finally:
+        plant.close()
+
+
+def sweep_vertices(sweep: Sweep, nominal: dict[str, float], dist: Path = DIST) -> list[Plant]:
+    """The vertices of the sweep's box nominal * (1 -+ variation) (harness.analysis.robust_set); InputError if a
+    range leaves the plant FMU's min/max."""
+    low, high = relative_box(sweep.parameters, nominal, sweep.variation)
+    try:
+        check_limits(sweep.parameters, low, high, parameter_limits(sweep.parameters, dist), "[sweep] parameters")
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    return vertex_plants(sweep.parameters, low, high)
+
+
+def check_sweep_parameters(scenario: Scenario, dist: Path = DIST) -> None:
+    """InputError (one line naming the file) if a [sweep] parameter is not a variable of the plant FMU or its range
+    leaves the FMU's min/max."""
+    sweep = scenario.sweep
+    limits = parameter_limits(sweep.parameters, dist)
+    unknown = [p for p in sweep.parameters if p not in limits]
+    if unknown:
+        raise InputError(f"{scenario.path}: [sweep] parameters: '{unknown[0]}' is not a variable of the plant FMU")
+    nominal = nominal_parameters(sweep.parameters, dist)
+    low, high = relative_box(sweep.parameters, nominal, sweep.variation)
+    try:
+        check_limits(sweep.parameters, low, high, limits, f"{scenario.path}: [sweep] parameters")
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+
+
+def worst_plants(result: "SweepResult", metrics: Sequence[str] = ("settling_time", "overshoot",
+                 "steady_state_error", "rms_error", "max_abs_u", "u_total_variation")) -> dict[str, dict]:
+    """Per metric, the plant of the sweep with the largest value: {metric: {"plant": "vertex 3", "value": ...,
+    "parameters": {...}}} (incomplete runs count as the worst, value inf)."""
+    runs = result.runs
+    out: dict[str, dict] = {}
+    if runs.empty:
+        return out
+    kinds = runs["plant"] if "plant" in runs else pd.Series(["draw"] * len(runs))
+    for metric in metrics:
+        if metric not in runs:
+            continue
+        values = runs[metric].where(runs["complete"], np.inf).astype(float).fillna(np.inf)
+        i = int(np.argmax(values.to_numpy()))
+        kind = str(kinds.iloc[i])
+        out[metric] = {"plant": kind if kind == "nominal" else f"{kind} {int(runs['run'].iloc[i])}",
+                       "value": float(values.iloc[i]),
+                       "parameters": {p: float(runs[p].iloc[i]) for p in result.nominal}}
+    return out
+
+
 def _init_worker(dist: Path) -> None:
     global _worker_loop  # one ClosedLoop per worker process, reused for all its runs
     _worker_loop = ClosedLoop(dist)
@@ -167,7 +231,7 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
               jobs: int | None = None, dist: Path = DIST, progress: bool = True,
               controller_params: dict | None = None, pool: ProcessPoolExecutor | None = None,
               label: str | None = None, on_run: Callable[[], None] | None = None, engine: str = "native",
-              scheduler: object = None) -> SweepResult:
+              scheduler: object = None, vertices: bool = False) -> SweepResult:
     """Run the scenario's sweep (runs/seed override the file's) for one controller, in parallel; the nominal plant
     is run too, first, for the envelope's x_nominal. engine "native": the C batch runner in chunks on a local process
     pool, or on the Dask cluster `scheduler` (harness.simulation.batches); "python": the reference master loop (in `pool`
@@ -176,7 +240,12 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     Progress: `on_run`, if given, is called once per finished drawn run (not for the nominal one) and no bar is
     shown; otherwise, with `progress`, a tqdm bar on a terminal counts the drawn runs, 0/runs to runs/runs,
     labelled "sweep <scenario> <controller> <label>" (label: the parameter set's name, default
-    parameter_label(controller_params))."""
+    parameter_label(controller_params)).
+
+    With `vertices`, the vertices of the sweep's box (harness.analysis.robust_set: every corner up to 10 parameters,
+    else a resolution IV fractional factorial) are run too, before the draws, and the nominal plant is a row of
+    `runs` of its own; the column `plant` says which plant a row is (nominal, vertex, draw) and `run` its index
+    within its kind. runs = 0 runs no draws (`sweep --vertices-only`)."""
     if engine not in ("native", "python"):
         raise InputError(f"unknown engine '{engine}'; choose native or python")
     if scenario.sweep is None:
@@ -186,11 +255,13 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     seed = sweep.seed if seed is None else seed
     nominal = nominal_parameters(tuple(dict.fromkeys(TABLE_I + sweep.parameters)), dist)
     draws, attempts = draw_parameters(sweep, nominal, runs, seed)
+    corners = sweep_vertices(sweep, nominal, dist) if vertices else []
+    plants = corners + [Plant("draw", i, d) for i, d in enumerate(draws)]
     jobs = jobs or os.cpu_count() or 1
     cp = dict(controller_params or {})
-    tasks = [(scenario, controller, {}, cp)] + [(scenario, controller, d, cp) for d in draws]
+    tasks = [(scenario, controller, {}, cp)] + [(scenario, controller, p.params, cp) for p in plants]
     label = parameter_label(cp) if label is None else label
-    bar = progress_bar(total=runs, desc=f"sweep {scenario.name} {controller} {label} (+ nominal)", unit="run",
+    bar = progress_bar(total=len(plants), desc=f"sweep {scenario.name} {controller} {label} (+ nominal)", unit="run",
                        disable=True if (on_run is not None or not progress) else None, leave=False)
 
     def advance() -> None:
@@ -201,7 +272,7 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     try:
         if engine == "native":
             outcomes = _native_outcomes(scenario, controller, tasks, jobs=jobs, scheduler=scheduler, dist=dist)
-            for _ in range(runs):  # the native batch reports when it is complete
+            for _ in plants:  # the native batch reports when it is complete
                 advance()
         else:
             outcomes = _python_outcomes(tasks, jobs, dist, pool, advance)
@@ -210,15 +281,19 @@ def run_sweep(scenario: Scenario, controller: str, runs: int | None = None, seed
     times = scenario.times()
     x_ref, _, _ = scenario.reference_signals(times)
     nominal_x = outcomes[0][1]
-    xs = np.array([o[1] for o in outcomes[1:]])
-    us = np.array([o[2] for o in outcomes[1:]])
-    rows = [{"run": i, **draws[i], **outcomes[i + 1][0], "complete": outcomes[i + 1][3]} for i in range(runs)]
+    xs = np.array([o[1] for o in outcomes[1:]]) if plants else nominal_x[None, :]
+    us = np.array([o[2] for o in outcomes[1:]]) if plants else outcomes[0][2][None, :]
+    rows = [{"run": p.index, "plant": p.kind, **p.params, **o[0], "complete": o[3]}
+            for p, o in zip(plants, outcomes[1:])]
+    if vertices:  # the nominal plant is a row of its own when the vertices are run
+        rows.insert(0, {"run": 0, "plant": "nominal", **{p: nominal[p] for p in sweep.parameters}, **outcomes[0][0],
+                        "complete": outcomes[0][3]})
     nominal = {p: nominal[p] for p in sweep.parameters}
     envelope = pd.DataFrame({"time": times, "x_ref": x_ref, "x_nominal": nominal_x,
                              "x_min": np.nanmin(xs, axis=0), "x_max": np.nanmax(xs, axis=0),
                              "x_p05": np.nanpercentile(xs, 5, axis=0), "x_p95": np.nanpercentile(xs, 95, axis=0),
                              "u_min": np.nanmin(us, axis=0), "u_max": np.nanmax(us, axis=0)})
-    units = {"run": "-", **parameter_units(sweep.parameters, dist), **METRIC_UNITS,
+    units = {"run": "-", "plant": "-", **parameter_units(sweep.parameters, dist), **METRIC_UNITS,
              **{k: u for k, (u, _) in END_STOP_COLUMNS.items()}, "complete": "-", **ENVELOPE_UNITS}
     return SweepResult(scenario=scenario.name, controller=controller, runs=pd.DataFrame(rows), envelope=envelope,
                        nominal=nominal, draws=attempts, label=label, seed=seed, units=units)
@@ -252,7 +327,8 @@ def _native_outcomes(scenario: Scenario, controller: str, tasks: Sequence[tuple]
 
 #: Meaning of the columns of a sweep's CSV files, for their sidecars (units come from SweepResult.units).
 SWEEP_DESCRIPTIONS = {
-    "run": "index of the drawn plant (the nominal plant is not a row)",
+    "run": "index of the plant within its kind (column plant); without vertices the nominal plant is not a row",
+    "plant": "nominal, vertex (a corner of the parameter box, harness/analysis/robust_set.py) or draw",
     "complete": "True if the run reached the scenario's end",
     "settling_time": "inf: never settled", "reaching_time": "inf: never reached",
     "lower_stop_time": "time the piston spent on the lower end stop (x = 0)",

@@ -51,7 +51,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from harness.output.results import write_json
     from harness.inputs.run_settings import resolve_run
     from harness.inputs.scenarios import load_scenario
-    from harness.analysis.sweep import run_sweep, write_sweep
+    from harness.analysis.robust_set import format_parameters
+    from harness.analysis.sweep import check_sweep_parameters, run_sweep, worst_plants, write_sweep
 
     scenario = load_scenario(args.scenario)
     if scenario.sweep is None:
@@ -62,9 +63,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if any(s.plant for s in setups.values()):
         raise InputError("sweep: --set plant.NAME is not supported (the sweep draws the plant parameters; "
                          "change them in the scenario's [plant] table or [sweep] parameters)")
-    results = [run_sweep(scenario, c, runs=args.runs, seed=args.seed, jobs=args.jobs, dist=dist,
+    if args.vertices_only and args.runs is not None:
+        raise InputError("sweep: --vertices-only runs no draws; it does not take --runs")
+    check_sweep_parameters(scenario, dist)
+    runs = 0 if args.vertices_only else args.runs
+    results = [run_sweep(scenario, c, runs=runs, seed=args.seed, jobs=args.jobs, dist=dist,
                          controller_params=setups[c].controller, label=args.params, engine=args.engine,
-                         scheduler=args.scheduler) for c in controllers]
+                         scheduler=args.scheduler, vertices=True) for c in controllers]
     for res in results:
         setup = setups[res.controller]
         stem = "sweep_" + setup.stem(res.scenario, res.controller)
@@ -72,18 +77,52 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         write_json(args.out / f"{stem}.json", {
             "scenario": res.scenario, "controller": res.controller, "runs": len(res.runs),
             "seed": scenario.sweep.seed if args.seed is None else args.seed, "draws": res.draws,
-            "nominal": res.nominal, **setup.metadata()})
+            "nominal": res.nominal, "plants": res.runs["plant"].value_counts().to_dict(),
+            "worst": worst_plants(res), **setup.metadata()})
         failed = int((~res.runs["complete"]).sum())
-        print(f"{stem}: {len(res.runs)} runs ({failed} incomplete); worst settling_time "
-              f"{res.runs['settling_time'].max():.4g} s, worst rms_error {res.runs['rms_error'].max():.4g} m")
+        counts = res.runs["plant"].value_counts()
+        print(f"{stem}: {len(res.runs)} plants ({counts.get('vertex', 0)} vertices, {counts.get('draw', 0)} draws, "
+              f"nominal; {failed} incomplete)")
+        for metric, worst in worst_plants(res).items():
+            print(f"  worst {metric:20s} {worst['value']:12.6g} {res.units.get(metric, '-'):5s} at "
+                  f"{worst['plant']} ({format_parameters(worst['parameters'], res.nominal)})")
     label = setups[controllers[0]].label
     sweep_envelope(results, f"{scenario.title} ({label}): +-{scenario.sweep.variation:.0%} plant parameters",
                    args.out / f"sweep_{scenario.name}_{label.replace('+', '-')}.png")
     return 0
 
 
+def cmd_accept_scenario(args: argparse.Namespace) -> int:
+    from harness.reproduction.scenario_accept import accept_scenario, is_design_scenario
+
+    given = [f"--{name}" for name, value in (("plant", args.plant), ("design", args.design)) if value is not None]
+    if args.fmi != 2:
+        given.append("--fmi")
+    if given:
+        raise InputError(f"accept --scenario: {given[0]} does not apply (the scenario names its plant; "
+                         "controller options: --controller, --params, --set)")
+    if is_design_scenario(args.scenario):
+        from harness.cli.design import _overrides
+
+        if args.controller is not None and args.controller not in ("design", "smc"):
+            raise InputError(f"accept --scenario {args.scenario}: --controller must be design or smc for a design "
+                             f"scenario, got '{args.controller}'")
+        overrides = _overrides(args.set or [], args.controller or "design")
+        return accept_scenario(args.scenario, args.controller, args.params, [], paths.dist_dir(), args.junit,
+                               overrides)
+    return accept_scenario(args.scenario, args.controller, args.params, args.set or [], ensure_fmus(), args.junit)
+
+
 def cmd_accept(args: argparse.Namespace) -> int:
     from harness.reproduction.accept import accept
+
+    if args.scenario is not None:
+        return cmd_accept_scenario(args)
+    if args.controller is None:
+        raise InputError("accept: give --controller FMU (the acceptance suite) or --scenario FILE (its criteria)")
+    if args.params is not None or args.set:
+        raise InputError("accept --controller FMU: --params and --set apply with --scenario only")
+    args.controller = Path(args.controller)
 
     if args.fmi == 3 and args.design is None:
         raise InputError("accept --fmi 3 needs --design FILE: the FMI 3.0 twins are checked for design FMUs only "
@@ -144,12 +183,20 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", choices=["smc", "fsmc", "both"], default="both")
     p.add_argument("--jobs", type=positive_int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--vertices-only", action="store_true",
+                   help="a quick check: the nominal plant and the vertices of the box only, no random draws")
     add_engine_options(p)
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("accept", parents=[common],
-                       help="acceptance suite on a controller FMU that claims the fsmc interface")
-    p.add_argument("--controller", type=Path, required=True, metavar="FMU", help="the controller FMU to check")
+    p = sub.add_parser("accept", parents=[common, choice],
+                       help="acceptance suite on a controller FMU that claims the fsmc interface, or a scenario's "
+                            "[accept] criteria on its robustness set (--scenario)")
+    p.add_argument("--controller", default=None, metavar="FMU|LAW",
+                   help="the controller FMU to check; with --scenario the law: smc|fsmc (paper scenario, default "
+                        "fsmc) or design|smc (design scenario, default design)")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="check this scenario's [accept] criteria on the nominal plant, the vertices and the draws "
+                        "of its [sweep] (a path, or the name of a shipped scenario)")
     p.add_argument("--plant", type=Path, default=None, metavar="FMU",
                    help="the plant FMU of the closed-loop checks (default: hydraulic_axis.fmu of --dist)")
     p.add_argument("--junit", type=Path, default=None, metavar="FILE", help="also write the verdicts as JUnit XML")

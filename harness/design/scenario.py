@@ -22,6 +22,7 @@ from pydantic import Field
 
 from harness import paths
 from harness.errors import InputError
+from harness.analysis.criteria import AcceptTable
 from harness.inputs.schema import Strict, load_toml
 from harness.simulation.master import Master, Recording
 from harness.simulation import design_system as designs
@@ -79,6 +80,21 @@ class PlantTable(Strict):
     B_scale: list[list[float]] | None = Field(None, description="n x m factors applied to the nominal B entry-wise")
 
 
+class DesignSweepTable(Strict):
+    """[sweep]: the robustness set of `accept --scenario` over parameters of the design's plant FMU (e.g. entries of
+    A and B by their FMI names, "A[2,3]"): the nominal plant (the scenario's), the vertices of the box
+    (harness/analysis/robust_set.py) and `runs` uniform random draws in it. A parameter's range is
+    nominal * (1 -+ variation), or [low, high] from `ranges`; it must stay within the FMU's min/max."""
+
+    parameters: list[str] = Field(min_length=1, description="names of plant FMU parameters, e.g. \"A[2,3]\"")
+    variation: float | None = Field(None, gt=0, lt=1, description="relative half-width of every range without an "
+                                    "entry in `ranges`")
+    ranges: dict[str, list[float]] = Field({}, description="absolute [low, high] per parameter, e.g. "
+                                           "{\"B[2,1]\" = [0.5, 2.0]}")
+    runs: int = Field(0, ge=0, description="number of random draws (default 0: vertices and nominal only)")
+    seed: int = Field(0, description="seed of numpy's default_rng for the draws")
+
+
 class DesignScenarioFile(Strict):
     """A design scenario: one closed-loop run of a design's controller and plant FMUs."""
 
@@ -89,6 +105,9 @@ class DesignScenarioFile(Strict):
     plant: PlantTable = PlantTable()
     controller: dict[str, float | int] = Field({}, description="controller start values by FMI name, e.g. "
                                                "'phi_bl[1]' = 0.1 or fuzzy_mode = 0")
+    accept: AcceptTable | None = Field(None, description="acceptance criteria on the output and the inputs, "
+                                       "checked by `accept --scenario` (harness/analysis/criteria.py)")
+    sweep: DesignSweepTable | None = Field(None, description="the robustness set of `accept --scenario`")
 
 
 @dataclass

@@ -16,6 +16,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from harness.analysis.criteria import AcceptTable, Criterion, criteria_of
 from harness.errors import InputError
 from harness.paths import SCENARIOS_DIR, SYSTEMS_DIR, input_file, is_path
 from harness.inputs.schema import Strict, describe_schema, load_toml
@@ -26,6 +27,11 @@ SIMULATION_SCENARIOS = ("free_motion", "digging", "free_motion_10ms", "digging_1
 #: The experiment of Section III-D: 10 ms with measured and estimated signals (system excavator_axis_sensed).
 EXPERIMENT_SCENARIOS = ("experiment_free_motion", "experiment_digging")
 PAPER_SCENARIOS = SIMULATION_SCENARIOS + EXPERIMENT_SCENARIOS
+
+#: The output the [accept] criteria of a paper scenario read (the piston position) and the inputs (the valve
+#: voltage), with their units.
+OUTPUT, OUTPUT_UNIT = "x", "m"
+INPUTS = {"u": "V"}
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -124,6 +130,9 @@ class ScenarioFile(Strict):
     sensors: dict[str, Finite] = Field(default_factory=dict, description="start values of the sensor block "
                                        "(axis_sensors.fmu) by variable name, for a system that has one")
     sweep: SweepTable | None = Field(None, description="a robustness sweep of the plant parameters")
+    accept: AcceptTable | None = Field(None, description="acceptance criteria on the output x and the input u, "
+                                       "checked by `accept --scenario` on the nominal plant and every plant of "
+                                       "[sweep] (harness/analysis/criteria.py)")
 
     @model_validator(mode="after")
     def _load_needs_square(self) -> "ScenarioFile":
@@ -164,6 +173,8 @@ class Scenario:
     sweep: Sweep | None = None
     system: str = "excavator_axis"
     sensors: dict = field(default_factory=dict)
+    accept: AcceptTable | None = None
+    criteria: tuple[Criterion, ...] = ()
 
     @property
     def n_steps(self) -> int:
@@ -209,6 +220,12 @@ def parse_scenario(path: Path) -> Scenario:
                                 where=f"{path}: [scenario] system"))
     else:
         input_file(system, SYSTEMS_DIR, "system", where=f"{path}: [scenario] system")
+    criteria: list[Criterion] = []
+    if data.accept is not None:
+        try:
+            criteria = criteria_of(data.accept, OUTPUT, OUTPUT_UNIT, INPUTS, f"{path}: [accept]")
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
     sweep = None
     if data.sweep is not None:
         sweep = Sweep(runs=data.sweep.runs, seed=data.sweep.seed, variation=data.sweep.variation,
@@ -218,7 +235,7 @@ def parse_scenario(path: Path) -> Scenario:
         duration=head.duration, plant_step=head.plant_step, controller_period=head.controller_period,
         reference=data.reference.model_dump(exclude_none=True), load=data.load.model_dump(exclude_none=True),
         plant=dict(data.plant), controller=dict(data.controller), sweep=sweep, system=system,
-        sensors=dict(data.sensors),
+        sensors=dict(data.sensors), accept=data.accept, criteria=tuple(criteria),
     )
 
 

@@ -89,9 +89,11 @@ def _metrics_for(val: "Validation", variant: str, scenario: str) -> dict[str, di
     env = {"smc": smc, "fsmc": fsmc}
     sweep = val.sweeps.get((variant, "fsmc")) if scenario == "digging" else None
     if sweep is not None:
-        runs = sweep.runs[sweep.runs["complete"]]
-        metric_rows = runs.drop(columns=["run", "complete", *sweep.nominal]).to_dict("records")
-        env["sweep"] = sweep_aggregates(metric_rows, n_failed=int((~sweep.runs["complete"]).sum()))
+        drawn = sweep.runs[sweep.runs["plant"] == "draw"] if "plant" in sweep.runs else sweep.runs  # the claims
+        runs = drawn[drawn["complete"]]                                                               # read draws
+        metric_rows = runs.drop(columns=["run", "plant", "complete", *sweep.nominal],
+                                errors="ignore").to_dict("records")
+        env["sweep"] = sweep_aggregates(metric_rows, n_failed=int((~drawn["complete"]).sum()))
     return env
 
 
