@@ -53,6 +53,7 @@ COST = {
     "test_fmi3_robustness.py::test_fmi3_robustness_valgrind*": 10, "test_fmi3_robustness.py::test_fuzz_fmi3*": 8,
     "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 8, "test_design_robustness.py::test_fuzz_design*": 8,
     "test_bad_input.py::test_missing_fmu_is_rebuilt_with_a_note": 15, "test_design_oracle.py": 10,
+    "test_accept_scenario.py": 8,
 }
 
 
@@ -68,7 +69,7 @@ QUICK = (
     "test_valve_stage.py::*", "test_design_fmus.py::*", "test_master_system.py::*", "test_experiment_loop.py::*",
     "test_design_scenarios.py::*", "test_plant_fmu.py::test_initial_state_balances_static_load*",
     "test_plant_fmu.py::test_output_a_*", "test_plant_fmu.py::test_end_stop*", "test_plant_fmu.py::test_model_*",
-    "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]",
+    "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]", "test_robust_set.py::*",
 )
 
 

@@ -77,7 +77,7 @@ def test_criteria_values_on_a_hand_made_run() -> None:
     values = {c.name: v for c, v in crit.evaluate(criteria, _signals(t, y, y_ref, u, s), 0.4)}
     assert values["settling_time"] == pytest.approx(0.51)          # back inside 2 % after t = 0.5
     assert values["overshoot"] == pytest.approx(10.0)
-    assert values["tracking_error"] == pytest.approx(np.exp(-4.0))  # the largest |e| from t = 0.4 on
+    assert values["tracking_error"] == pytest.approx(0.1)          # the spike at t = 0.5 (e(0.4) = exp(-4))
     assert values["u_abs[u]"] == 2.0 and values["u_total_variation[u]"] == pytest.approx(3.0)
     assert values["reaching_time"] == pytest.approx(0.2)           # exp(-t/0.05) <= 0.02 from t = 0.196 on
     assert values["steady_state_error"] < 1e-3
