@@ -92,7 +92,7 @@ def test_list_names_every_scenario(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_sweep_small(tmp_path: Path) -> None:
     assert main(["sweep", "digging", "--runs", "3", "--seed", "5", "--controller", "smc", "--jobs", "1",
-                 "--out", str(tmp_path)]) == 0
+                 "--draws-only", "--out", str(tmp_path)]) == 0
     import pandas as pd
     runs = pd.read_csv(tmp_path / "sweep_digging_literal_smc_runs.csv")
     assert len(runs) == 3 and set(runs["M"]) and runs["M"].between(21.0, 39.0).all()
@@ -143,7 +143,7 @@ def test_sweep_with_params_names_its_files_by_the_set(tmp_path: Path) -> None:
     import pandas as pd
 
     assert main(["sweep", "digging", "--controller", "fsmc", "--params", "boundary_layer", "--runs", "1", "--seed",
-                 "7", "--jobs", "1", "--out", str(tmp_path)]) == 0
+                 "7", "--jobs", "1", "--draws-only", "--out", str(tmp_path)]) == 0
     runs = pd.read_csv(tmp_path / "sweep_digging_boundary_layer_fsmc_runs.csv")
     meta = json.loads((tmp_path / "sweep_digging_boundary_layer_fsmc.json").read_text())
     assert len(runs) == 1 and meta["seed"] == 7 and meta["parameter_set"] == "boundary_layer"

@@ -65,11 +65,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                          "change them in the scenario's [plant] table or [sweep] parameters)")
     if args.vertices_only and args.runs is not None:
         raise InputError("sweep: --vertices-only runs no draws; it does not take --runs")
+    if args.vertices_only and args.draws_only:
+        raise InputError("sweep: give --vertices-only or --draws-only, not both")
     check_sweep_parameters(scenario, dist)
     runs = 0 if args.vertices_only else args.runs
     results = [run_sweep(scenario, c, runs=runs, seed=args.seed, jobs=args.jobs, dist=dist,
                          controller_params=setups[c].controller, label=args.params, engine=args.engine,
-                         scheduler=args.scheduler, vertices=True) for c in controllers]
+                         scheduler=args.scheduler, vertices=not args.draws_only) for c in controllers]
     for res in results:
         setup = setups[res.controller]
         stem = "sweep_" + setup.stem(res.scenario, res.controller)
@@ -81,8 +83,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             "worst": worst_plants(res), **setup.metadata()})
         failed = int((~res.runs["complete"]).sum())
         counts = res.runs["plant"].value_counts()
-        print(f"{stem}: {len(res.runs)} plants ({counts.get('vertex', 0)} vertices, {counts.get('draw', 0)} draws, "
-              f"nominal; {failed} incomplete)")
+        print(f"{stem}: {len(res.runs)} plants ({counts.get('vertex', 0)} vertices, {counts.get('draw', 0)} draws"
+              f"{'' if args.draws_only else ', nominal'}; {failed} incomplete)")
         for metric, worst in worst_plants(res).items():
             print(f"  worst {metric:20s} {worst['value']:12.6g} {res.units.get(metric, '-'):5s} at "
                   f"{worst['plant']} ({format_parameters(worst['parameters'], res.nominal)})")
@@ -185,6 +187,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     p.add_argument("--vertices-only", action="store_true",
                    help="a quick check: the nominal plant and the vertices of the box only, no random draws")
+    p.add_argument("--draws-only", action="store_true",
+                   help="the random draws only, as validate runs them (the nominal plant not a row, no vertices)")
     add_engine_options(p)
     p.set_defaults(func=cmd_sweep)
 
