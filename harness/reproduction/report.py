@@ -189,6 +189,28 @@ def sweep_stop_lines(val: "Validation") -> list[str]:
     return out
 
 
+#: The metrics whose worst plant the report names per sweep.
+WORST_METRICS = ("settling_time", "steady_state_error", "rms_error", "u_total_variation")
+SWEEP_WORST_INTRO = ("The worst plant of each sweep per metric, with its parameters (deviation from nominal; `draw N` "
+                     "is row `run` = N of the sweep's `_runs.csv`; an incomplete run counts as the worst):")
+
+
+def sweep_worst_lines(val: "Validation") -> list[str]:
+    """Per sweep, per metric of WORST_METRICS: the worst plant with its parameters (harness.analysis.sweep
+    .worst_plants)."""
+    from harness.analysis.robust_set import format_parameters
+    from harness.analysis.sweep import worst_plants
+
+    out = []
+    for (variant, controller), res in val.sweeps.items():
+        worst = worst_plants(res, WORST_METRICS)
+        parts = [f"{m} {_fmt(w['value'], m)}{'' if math.isinf(w['value']) else ' ' + res.units.get(m, '')} at "
+                 f"{w['plant']} "
+                 f"({format_parameters(w['parameters'], res.nominal)})" for m, w in worst.items()]
+        out.append(f"- {variant} {controller.upper()}: " + "; ".join(parts) + ".")
+    return out
+
+
 END_STOP_HEADER = ["scenario", "parameter set", "controller", "on lower stop (x = 0) [s]", "on upper stop (x = L) [s]",
                    "first contact [s]", "largest distance from that stop afterwards [mm]", "steady_state_error [m]",
                    "reproduce"]
@@ -434,6 +456,7 @@ def render_report(val: "Validation") -> str:
     lines += _sweep_table(val) + [""]
     lines += [SWEEP_STOPS_INTRO, ""]
     lines += sweep_stop_lines(val) + [""]
+    lines += [SWEEP_WORST_INTRO, ""] + sweep_worst_lines(val) + [""]
     for variant in SWEEP_FIGURES:
         lines.append(f"![sweep {variant}](figures/sweep_digging_{variant}.png)")
     lines += ["", "## Acceptance checks", "", CHECKS_INTRO, ""]

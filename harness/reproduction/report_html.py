@@ -343,7 +343,8 @@ def _robustness(page: Page, val: "Validation") -> str:
                                 f"{page.link(f'runs/{stem}_envelope.csv', 'envelope')}")])
     table = page.table(header, rows, cls="sweeps", below=("reproduce", "data"))
     parts = [page.markdown([md.robustness_intro(val)]), table,
-             page.markdown([md.SWEEP_STOPS_INTRO, "", *md.sweep_stop_lines(val)])]
+             page.markdown([md.SWEEP_STOPS_INTRO, "", *md.sweep_stop_lines(val)]),
+             page.markdown([md.SWEEP_WORST_INTRO, "", *md.sweep_worst_lines(val)])]
     for variant in md.SWEEP_FIGURES:
         sweeps = [(c, res) for (v, c), res in val.sweeps.items() if v == variant]
         if not sweeps:  # validate draws no envelope for a parameter set without a sweep
