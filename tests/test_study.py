@@ -102,6 +102,18 @@ def test_study_plants_put_the_extreme_gain_errors_first() -> None:
     assert plants["E"][1] > 0.29 and plants["E"][2] < -0.27
 
 
+def test_study_vertices_are_the_gain_corners() -> None:
+    """--vertices adds the 4 corners of the box in K_v and C_d (the others nominal): b of (29) is proportional to
+    C_d K_v, so E = (1 -+ 0.3)(1 -+ 0.3) - 1, and the nominal plant and the draws come first as before."""
+    plants = run.study_plants(2, vertices=True)
+    assert list(plants["kind"]) == ["nominal", "draw", "draw", "vertex", "vertex", "vertex", "vertex"]
+    assert list(plants["plant"]) == list(range(7))
+    assert plants["E"][3:].round(12).tolist() == [round(0.7 * 0.7 - 1, 12), round(1.3 * 0.7 - 1, 12),
+                                                  round(0.7 * 1.3 - 1, 12), round(1.3 * 1.3 - 1, 12)]
+    assert all(set(p) == {"K_v", "C_d"} for p in plants["params"][3:])
+    assert run.study_plants(2).equals(plants.iloc[:3])
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--variants", "smc,foo"], "--variants"), (["--draws", "-1"], "--draws"), (["--periods", "5ms"], "--periods"),
     (["--jobs", "0"], "--jobs"), (["--part", "rule-check", "--points", "1"], "--points")])

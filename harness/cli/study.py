@@ -43,6 +43,9 @@ def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], in
                    f"(default {DEFAULT_RUNS}); the design points per variant follow from it")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED)
     p.add_argument("--draws", type=int, default=2, help="sweep draws per design point besides the nominal plant")
+    p.add_argument("--vertices", action="store_true",
+                   help="also run every design point on the 4 corners of digging's [sweep] box in K_v and C_d (the "
+                        "input gain; the other parameters nominal): robust then means on these too")
     p.add_argument("--variants", default=",".join(space.VARIANTS), help="comma-separated subset of "
                    + ", ".join(space.VARIANTS))
     p.add_argument("--scenarios", default="free_motion,digging")

@@ -49,17 +49,20 @@ def explore(args: argparse.Namespace) -> int:
     periods = _choices(args.periods, tuple(run.PERIODS), "--periods")
     if args.draws < 0:
         raise InputError(f"--draws {args.draws}: must be >= 0")
-    points = points_for(args.runs, len(variants), len(scenarios) * len(periods), args.draws + 1)
-    study = run.plan(points, args.seed, variants, periods, scenarios, args.draws)
+    vertices = bool(getattr(args, "vertices", False))
+    plants = args.draws + 1 + (len(run.gain_vertices()) if vertices else 0)
+    points = points_for(args.runs, len(variants), len(scenarios) * len(periods), plants)
+    study = run.plan(points, args.seed, variants, periods, scenarios, args.draws, vertices=vertices)
     print(f"study: {len(study.specs)} runs ({points} design points per variant x {len(variants)} variants + "
-          f"{len(space.REFERENCES)} references, x {len(scenarios) * len(periods)} cells x {args.draws + 1} plants), "
+          f"{len(space.REFERENCES)} references, x {len(scenarios) * len(periods)} cells x {plants} plants), "
           f"seed {args.seed}")
     started = time.perf_counter()
     runs = run.execute(study, jobs=args.jobs, engine=args.engine)
     elapsed = time.perf_counter() - started
     _csv(args.out / "runs.csv", runs)
     command = (f"python -m harness study --runs {args.runs} --seed {args.seed} --draws {args.draws} "
-               f"--variants {','.join(variants)} --scenarios {','.join(scenarios)} --periods {','.join(periods)}")
+               f"--variants {','.join(variants)} --scenarios {','.join(scenarios)} --periods {','.join(periods)}"
+               + (" --vertices" if vertices else ""))
     header = (f"# Study: {len(runs)} runs, seed {args.seed}, {elapsed:.0f} s ({len(runs) / elapsed:.2f} runs/s, "
               f"{args.jobs or 'all'} workers)\n\nCommand: `{command}`\n\nDesign points per variant: {points}\n")
     print(report(runs, args.out, header))

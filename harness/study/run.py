@@ -23,7 +23,8 @@ import numpy as np
 import pandas as pd
 
 from harness.inputs.scenarios import Scenario, load_scenario
-from harness.analysis.sweep import worker_pool
+from harness.analysis.robust_set import relative_box, vertex_plants
+from harness.analysis.sweep import TABLE_I, matrix_entries, nominal_parameters, worker_pool
 from harness.study import rule, space
 from harness.study.diagnosis import FAILED, classify_outcome, draw_table
 from harness.study.evaluate import RunSpec, evaluate
@@ -45,9 +46,10 @@ def study_scenario(label: str, period: str) -> Scenario:
     return scenario
 
 
-def study_plants(draws: int) -> pd.DataFrame:
+def study_plants(draws: int, vertices: bool = False) -> pd.DataFrame:
     """Plant 0 (nominal, E = 0) and `draws` draws of digging's [sweep], ordered largest E, smallest E, then the
-    remaining draws spread evenly in E; columns plant, E, params (the plant start values)."""
+    remaining draws spread evenly in E, and with `vertices` the gain_vertices(); columns plant, kind (nominal, draw,
+    vertex), E, params (the plant start values)."""
     table = draw_table(load_scenario("digging")).sort_values("E").reset_index(drop=True)
     order: list[int] = []
     if draws >= 1:
@@ -57,9 +59,31 @@ def study_plants(draws: int) -> pd.DataFrame:
     if draws > 2:
         rest = [i for i in np.linspace(0, len(table) - 1, draws).round().astype(int) if i not in order]
         order += rest[:draws - len(order)]
-    rows = [{"plant": 0, "E": 0.0, "params": {}}]
-    rows += [{"plant": j + 1, "E": float(table.E[i]), "params": table.params[i]} for j, i in enumerate(order)]
+    rows = [{"plant": 0, "kind": "nominal", "E": 0.0, "params": {}}]
+    rows += [{"plant": j + 1, "kind": "draw", "E": float(table.E[i]), "params": table.params[i]}
+             for j, i in enumerate(order)]
+    if vertices:
+        rows += [{"plant": len(rows) + j, "kind": "vertex", **corner} for j, corner in enumerate(gain_vertices())]
     return pd.DataFrame(rows)
+
+
+#: The parameters of the study's vertices: the two that move only the input gain b of (29) (by (30) b is
+#: proportional to C_d K_v; neither enters a1, a2, a3).
+VERTEX_PARAMETERS = ("K_v", "C_d")
+
+
+def gain_vertices() -> list[dict]:
+    """The 2^2 corners of digging's [sweep] box in VERTEX_PARAMETERS (each nominal * (1 -+ variation), the other
+    parameters nominal), in harness.analysis.robust_set.full_factorial order: E = b / b_hat - 1 and the params."""
+    sweep = load_scenario("digging").sweep
+    nominal = nominal_parameters(tuple(dict.fromkeys(TABLE_I + sweep.parameters)))
+    b_hat = matrix_entries(nominal)[3]
+    low, high = relative_box(VERTEX_PARAMETERS, nominal, sweep.variation)
+    out = []
+    for plant in vertex_plants(VERTEX_PARAMETERS, low, high):
+        out.append({"E": float(matrix_entries({**nominal, **plant.params})[3] / b_hat - 1.0),
+                    "params": dict(plant.params)})
+    return out
 
 
 @dataclasses.dataclass
@@ -72,10 +96,11 @@ class StudyPlan:
 
 
 def plan(points: int, seed: int, variants: Sequence[str] = tuple(space.VARIANTS), periods: Sequence[str] = ("1ms", "10ms"),
-         scenarios: Sequence[str] = ("free_motion", "digging"), draws: int = 2, references: bool = True) -> StudyPlan:
+         scenarios: Sequence[str] = ("free_motion", "digging"), draws: int = 2, references: bool = True,
+         vertices: bool = False) -> StudyPlan:
     """`points` sampled design points per variant (space.sample, the same points at every period and scenario),
-    plus the space.REFERENCES settings, each on every plant of study_plants(draws)."""
-    plants = study_plants(draws)
+    plus the space.REFERENCES settings, each on every plant of study_plants(draws, vertices)."""
+    plants = study_plants(draws, vertices)
     cells = {(sc, pe): study_scenario(sc, pe) for pe in periods for sc in scenarios}
     designs: list[tuple[str, str, dict, dict]] = []
     for name in variants:
@@ -93,7 +118,7 @@ def plan(points: int, seed: int, variants: Sequence[str] = tuple(space.VARIANTS)
             k = space.slope(params)
             for plant in plants.itertuples():
                 rows.append({"design": design, "variant": name, "period": pe, "scenario": sc, "plant": plant.plant,
-                             "E": plant.E, **{f: factors.get(f, np.nan) for f in space.RANGES}, "k_eff": k,
+                             "kind": plant.kind, "E": plant.E, **{f: factors.get(f, np.nan) for f in space.RANGES}, "k_eff": k,
                              "fuzzy_mode": params["fuzzy_mode"]})
                 specs.append(RunSpec(scenario, space.VARIANTS[name].controller, dict(plant.params), dict(params)))
     return StudyPlan(pd.DataFrame(rows), specs)
@@ -161,5 +186,12 @@ def designs_table(runs: pd.DataFrame) -> pd.DataFrame:
     nominal = runs[runs["plant"] == 0].set_index(keys)[list(OBJECTIVES)].add_suffix("_nominal")
     out = pd.concat([first[[*space.RANGES, "k_eff", "fuzzy_mode"]], agg, nominal], axis=1).reset_index()
     out["robust"] = out["failed_plants"] == 0
+    if "kind" in runs and (runs["kind"] == "vertex").any():  # robustness on the nominal plant and the draws alone, and the vertices that failed
+        by_kind = runs.assign(vertex_failed=runs["failed"] & (runs["kind"] == "vertex"),
+                              other_failed=runs["failed"] & (runs["kind"] != "vertex"))
+        kinds = by_kind.groupby(keys, sort=False).agg(failed_vertices=("vertex_failed", "sum"),
+                                                      other_failed=("other_failed", "sum"))
+        out = out.merge(kinds.reset_index(), on=keys, how="left")
+        out["robust_without_vertices"] = out.pop("other_failed") == 0
     out["reference"] = out["design"].isin(list(space.REFERENCES))
     return out
