@@ -129,3 +129,16 @@ def test_bad_sweep_parameter(tmp_path: Path, capsys) -> None:
     scenario = write(tmp_path, "settling_time_max = 1.0\n", sweep_parameters='["K_x"]')
     assert main(["accept", "--scenario", str(scenario)]) == 2
     assert "'K_x' is not a variable of the plant FMU" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["accept"], "give --controller FMU"),
+    (["accept", "--controller", "dist/fsmc.fmu", "--params", "literal"], "--params and --set apply with --scenario"),
+    (["accept", "--scenario", "SCENARIO", "--fmi", "3"], "--fmi does not apply"),
+    (["accept", "--scenario", "SCENARIO", "--controller", "dist/fsmc.fmu"], "--controller must be smc or fsmc"),
+])
+def test_options_that_do_not_apply(tmp_path: Path, capsys, argv: list[str], expected: str) -> None:
+    scenario = write(tmp_path, "settling_time_max = 1.0\n")
+    assert main([a.replace("SCENARIO", str(scenario)) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1

@@ -125,7 +125,6 @@ def cmd_accept(args: argparse.Namespace) -> int:
     if args.params is not None or args.set:
         raise InputError("accept --controller FMU: --params and --set apply with --scenario only")
     args.controller = Path(args.controller)
-
     if args.fmi == 3 and args.design is None:
         raise InputError("accept --fmi 3 needs --design FILE: the FMI 3.0 twins are checked for design FMUs only "
                          "(the fsmc interface's checks run on the FMI 2.0 FMUs)")
