@@ -142,3 +142,19 @@ def test_options_that_do_not_apply(tmp_path: Path, capsys, argv: list[str], expe
     assert main([a.replace("SCENARIO", str(scenario)) for a in argv]) == 2
     err = capsys.readouterr().err
     assert expected in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("sweep, expected", [
+    ('parameters = ["A[9,9]"]\nvariation = 0.2\n', "'A[9,9]' is not a parameter of the plant FMU"),
+    ('parameters = ["B[1,1]"]\nvariation = 0.2\n', "'B[1,1]' is 0 in the scenario's plant"),
+    ('parameters = ["B[4,1]"]\n', "'B[4,1]' has no range"),
+    ('parameters = ["B[4,1]"]\nranges = {"B[4,1]" = [2.0, 1.0]}\n', "must be [low, high] with low < high"),
+])
+def test_bad_design_sweep(tmp_path: Path, capsys, sweep: str, expected: str) -> None:
+    source = (ROOT / "designs" / "scenarios" / "two_mass_drive_step.toml").read_text()
+    source = source.replace('design = "two_mass_drive"', f'design = "{ROOT / "designs" / "two_mass_drive.toml"}"')
+    scenario = tmp_path / "drive.toml"
+    scenario.write_text(source + "\n[sweep]\n" + sweep + "\n[accept]\nu_abs_max = {u1 = 50}\n")
+    assert main(["accept", "--scenario", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1
