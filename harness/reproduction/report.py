@@ -272,8 +272,8 @@ def study_lines() -> list[str]:
     path = ROOT / STUDY_SUMMARY
     head = ["## Where does the fuzzy term beat SMC? The design-space study", "",
             "The full study (at least 10,000 closed-loop runs over phi_bl, u_Fm, sigma_phi and gamma_m for SMC and the "
-            "FSMC laws, at 1 ms and 10 ms, free motion and digging, on the nominal plant and the +-30 % draws with the "
-            "largest and smallest input-gain error) runs by its own command; its summary is kept in "
+            "FSMC laws, at 1 ms and 10 ms, free motion and digging, on the nominal plant, the +-30 % draws with the "
+            "largest and smallest input-gain error and the 4 corners of the box in K_v and C_d) runs by its own command; its summary is kept in "
             f"`{STUDY_SUMMARY}` (the command and seed in its first lines) and shown here. The sampling-aware design "
             "rule it is checked against is derived in `docs/sampling-rule.md`.", ""]
     if not path.is_file():

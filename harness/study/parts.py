@@ -86,7 +86,7 @@ def report(runs: pd.DataFrame, out: Path, header: str) -> str:
     for x, y in summary.PAIRS:
         figures.pareto_figure(designs, x, y, out / f"pareto_{x}_{y}.png")
     text = (header + f"\nFailed runs: {int(runs['failed'].sum())} of {len(runs)}\n\n"
-            + summary.answer_text(dominance, agreement, front_check) + "\n## Claim IIID-further-tuning\n\n"
+            + summary.answer_text(dominance, agreement, front_check, designs) + "\n## Claim IIID-further-tuning\n\n"
             + "".join(f"- {v.text()}\n" for v in verdicts))
     atomic_write(out / "summary.md", lambda f: f.write(text))
     return text

@@ -3,7 +3,8 @@
 A design point is one variant (harness.study.space.VARIANTS) with one setting of its factors, at one controller
 period (1 ms or 10 ms) and in one scenario (free motion or digging). It is run on the nominal plant and on `draws`
 draws of digging's +-30 % [sweep] (the ones with the largest and smallest input-gain error E = b/b_hat - 1 first:
-the diagnosis shows E is what decides). Its objectives are the worst over those plants:
+the diagnosis shows E is what decides) and, with `vertices`, on the 4 corners of the sweep's box in K_v and C_d
+(gain_vertices). Its objectives are the worst over those plants:
 
   chattering: u_total_variation [V/s] and u_hf_power_fraction [-]   tracking: iae [m s] and settling_time [s]
 

@@ -96,9 +96,38 @@ def front_rule_check(fronts: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def answer_text(dominance: pd.DataFrame, agreement: pd.DataFrame, front_check: pd.DataFrame) -> str:
-    """The study's answer as Markdown: per cell and fuzzy variant, whether it beats SMC and where."""
-    lines = ["## Where does a fuzzy term beat SMC? (robust points: no failed plant)", ""]
+def robust_counts(designs: pd.DataFrame) -> list[str]:
+    """Markdown: the sampled design points per variant and cell that are robust (no failed plant), and, when the
+    study ran vertices, those robust on the nominal plant and the draws alone; then a plain sentence for every
+    variant and cell with no robust point."""
+    sampled = designs[~designs["reference"]]
+    with_vertices = "robust_without_vertices" in sampled
+    keys = ["variant", "scenario", "period"]
+    agg = {"points": ("design", "count"), "robust": ("robust", "sum")}
+    if with_vertices:
+        agg["robust_without_vertices"] = ("robust_without_vertices", "sum")
+    table = sampled.groupby(keys, sort=True).agg(**agg).reset_index()
+    head = "| variant | scenario | period | design points | robust |" + (
+        " robust on the nominal plant and the draws alone |" if with_vertices else "")
+    lines = ["## Robust design points per cell", "", head,
+             "|---|---|---|---|---|" + ("---|" if with_vertices else "")]
+    for r in table.itertuples():
+        lines.append(f"| {r.variant} | {r.scenario} | {r.period} | {r.points} | {r.robust} |"
+                     + (f" {r.robust_without_vertices} |" if with_vertices else ""))
+    lines.append("")
+    for r in table.itertuples():
+        if r.robust == 0:
+            lines.append(f"- {r.period} {r.scenario}: no design point of {r.variant} is robust (0 of {r.points}"
+                         + (f"; {r.robust_without_vertices} without the vertices)" if with_vertices else ")"))
+    return lines + [""]
+
+
+def answer_text(dominance: pd.DataFrame, agreement: pd.DataFrame, front_check: pd.DataFrame,
+                designs: pd.DataFrame | None = None) -> str:
+    """The study's answer as Markdown: per cell and fuzzy variant, whether it beats SMC and where; with `designs`,
+    first the robust points per variant and cell (robust_counts)."""
+    lines = robust_counts(designs) if designs is not None else []
+    lines += ["## Where does a fuzzy term beat SMC? (robust points: no failed plant)", ""]
     main = dominance[dominance["x_metric"] == "u_total_variation"]
     for r in main.itertuples():
         if not getattr(r, "robust_points", 0) or pd.isna(getattr(r, "front_points", np.nan)):
