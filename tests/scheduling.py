@@ -57,6 +57,7 @@ COST = {
     "test_install.py": 47, "test_files_anywhere.py": 37, "test_docs_commands.py": 20, "test_report_html.py": 10,
     "test_design_names.py": 15,
     "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
+    "test_accept_scenario.py": 8,
 }
 
 
@@ -72,7 +73,7 @@ QUICK = (
     "test_valve_stage.py::*", "test_design_fmus.py::*", "test_master_system.py::*", "test_experiment_loop.py::*",
     "test_design_scenarios.py::*", "test_plant_fmu.py::test_initial_state_balances_static_load*",
     "test_plant_fmu.py::test_output_a_*", "test_plant_fmu.py::test_end_stop*", "test_plant_fmu.py::test_model_*",
-    "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]",
+    "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]", "test_robust_set.py::*",
 )
 
 
