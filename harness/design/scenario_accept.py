@@ -17,8 +17,9 @@ from harness.simulation.master import Recording
 
 
 def output_index(scenario: DesignScenario) -> int:
-    """The index (0-based) of the state the criteria read: the first state."""
-    return 0
+    """The index (0-based) of the state the criteria read: the scenario's output of interest ([scenario] output,
+    default the first state)."""
+    return scenario.output
 
 
 def output_name(scenario: DesignScenario) -> tuple[str, str]:
