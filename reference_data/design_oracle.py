@@ -37,16 +37,19 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 FUZZY_LAWS = ("none", "tanh", "gamma_delta", "gamma")
-SWITCHING_LAWS = ("robust", "known_plant")
+SWITCHING_LAWS = ("robust", "known_plant", "constant_rate", "exponential_rate", "power_rate", "super_twisting",
+                  "discrete")
+#: The reaching laws' m-vector parameters (Design fields) and their defaults when a file does not give them.
+REACHING_DEFAULTS = {"eta": 0.0, "k": 0.0, "alpha": 0.5, "k1": 0.0, "k2": 0.0, "q": 0.0, "eps": 0.0}
 
 # Schema of a design file (issue 11 part 1): table -> (required keys, optional keys). [sliding] needs exactly one of
 # poles / C; [fuzzy] needs the parameters of its law (FUZZY_PARAMS) and may carry the others.
 SCHEMA: dict[str, tuple[set[str], set[str]]] = {
     "design": ({"name", "description", "source"}, set()),
     "plant": ({"A", "B"}, set()),
-    "sliding": (set(), {"poles", "C"}),
+    "sliding": (set(), {"poles", "C", "method", "Q"}),
     "bounds": ({"delta", "epsilon", "upsilon"}, set()),
-    "switching": ({"law", "phi_bl"}, set()),
+    "switching": ({"law", "phi_bl"}, {"eta", "k", "alpha", "k1", "k2", "L", "q", "eps", "T_s"}),
     "fuzzy": ({"law"}, {"u_Fm", "sigma_phi", "gamma_m", "sigma_s", "sigma_ds"}),
     "limits": ({"u_max"}, set()),
 }
@@ -206,6 +209,43 @@ def sliding_surface(A: np.ndarray, B: np.ndarray, poles: Iterable) -> np.ndarray
     return np.linalg.solve(B2, np.hstack([M, np.eye(m)]) @ T)
 
 
+def care_cross(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The stabilising P of A^T P + P A - (P B + S) R^-1 (B^T P + S^T) + Q = 0, by the cross term's elimination
+    (A - B R^-1 S^T, Q - S R^-1 S^T) and the stable invariant subspace of the Hamiltonian [[Ac, -G], [-Qc, -Ac^T]]
+    (its eigenvectors of the k eigenvalues with Re < 0: P = X2 X1^-1)."""
+    Ri = np.linalg.inv(R)
+    Ac, Qc, G = A - B @ Ri @ S.T, Q - S @ Ri @ S.T, B @ Ri @ B.T
+    k = A.shape[0]
+    H = np.block([[Ac, -G], [-Qc, -Ac.T]])
+    w, V = np.linalg.eig(H)
+    stable = V[:, np.argsort(w.real)[:k]]
+    if np.any(np.sort(w.real)[:k] >= 0):
+        raise DesignError("the Hamiltonian has eigenvalues on the imaginary axis: no stabilising solution")
+    P = np.real(stable[k:] @ np.linalg.inv(stable[:k]))
+    return (P + P.T) / 2.0
+
+
+def lq_surface(A: np.ndarray, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """C by quadratic minimization (Utkin and Young 1978): regular form z = T x (T orthogonal, T B = [0; B2]),
+    T Q T^T = [[Q11, Q12], [Q12^T, Q22]]; the reduced system z1' = A11 z1 + A12 z2 with z2 its control and cost
+    int z1^T Q11 z1 + 2 z1^T Q12 z2 + z2^T Q22 z2 = int x^T Q x; K = Q22^-1 (A12^T P + Q12^T), surface [K I] T,
+    scaled c_n = 1 (m = 1) or CB = I (m > 1). The optimal surface does not depend on the choice of T."""
+    A, B, Q = (np.asarray(v, float) for v in (A, B, Q))
+    n, m = B.shape
+    if Q.shape != (n, n) or not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() <= 0:
+        raise DesignError("Q must be n x n symmetric positive definite")
+    q, _ = np.linalg.qr(B, mode="complete")
+    T = np.vstack([q[:, m:].T, q[:, :m].T])
+    At, Qz, k = T @ A @ T.T, T @ Q @ T.T, n - m
+    A11, A12 = At[:k, :k], At[:k, k:]
+    P = care_cross(A11, A12, Qz[:k, :k], Qz[k:, k:], Qz[:k, k:])
+    K = np.linalg.solve(Qz[k:, k:], A12.T @ P + Qz[:k, k:].T)
+    surface = np.hstack([K, np.eye(m)]) @ T
+    if m == 1:
+        return surface / surface[0, -1]
+    return np.linalg.solve(surface @ B, surface)
+
+
 def equivalent_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     """K_E = (CB)^-1 C A, (9)."""
     return np.linalg.solve(C @ B, C @ A)
@@ -246,12 +286,22 @@ class Design:
     u_max: np.ndarray | None = None
     name: str = ""
     poles: np.ndarray | None = None
+    eta: np.ndarray | None = None
+    k: np.ndarray | None = None
+    alpha: np.ndarray | None = None
+    k1: np.ndarray | None = None
+    k2: np.ndarray | None = None
+    q: np.ndarray | None = None
+    eps: np.ndarray | None = None
+    T_s: float = 0.001
     K_E: np.ndarray = field(init=False)
     CB: np.ndarray = field(init=False)
     CB_inv: np.ndarray = field(init=False)
     gain_rows: np.ndarray = field(init=False)
     has_bl: bool = field(init=False)
     KC: np.ndarray = field(init=False)
+    C_Phi: np.ndarray | None = field(init=False, default=None)       # discrete law: C e^(A T_s)
+    CGamma_inv: np.ndarray | None = field(init=False, default=None)  # discrete law: (C int_0^T_s e^(A t) dt B)^-1
 
     def __post_init__(self) -> None:
         self.A = np.asarray(self.A, float)
@@ -282,6 +332,15 @@ class Design:
         self.gain_rows = self.delta[None, :] + self.epsilon * np.abs(self.K_E)  # delta_i + eps |K_E,ji| of (14)
         if self.switching not in SWITCHING_LAWS or self.fuzzy not in FUZZY_LAWS:
             raise DesignError(f"unknown law: switching {self.switching!r}, fuzzy {self.fuzzy!r}")
+        for key, default in REACHING_DEFAULTS.items():
+            setattr(self, key, vec(getattr(self, key), m, default))
+        if self.switching == "discrete":
+            Phi, Gamma, _ = discretise(self.A, self.B, float(self.T_s))
+            self.C_Phi = self.C @ Phi
+            CG = self.C @ Gamma
+            if np.linalg.cond(CG) > 1e12:
+                raise DesignError("C Gamma is singular or ill-conditioned: no discrete reaching law")
+            self.CGamma_inv = np.linalg.inv(CG)
 
     @property
     def n(self) -> int:
@@ -324,15 +383,47 @@ def fuzzy_gamma(d: Design, s: np.ndarray, s_prev: np.ndarray | None) -> np.ndarr
     return gamma
 
 
+def reaching_direction(d: Design, s: np.ndarray) -> np.ndarray:
+    """sw(s_j) of the reaching laws: sat(s_j / phi_bl_j) where phi_bl_j > 0, else sgn(s_j)."""
+    bl = d.phi_bl > 0.0
+    return np.where(bl, np.clip(s / np.where(bl, d.phi_bl, 1.0), -1.0, 1.0), np.sign(s))
+
+
+def reaching_control(d: Design, x: np.ndarray, x_ref: np.ndarray, dx_ref: np.ndarray, s: np.ndarray,
+                     u_eq: np.ndarray, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(u_eq, u_sw) of a reaching law. Continuous laws: s' = h(s) on the nominal plant, so u_sw = (CB)^-1 h with
+    h = -eta sw (constant rate), -eta sw - k s (exponential), -k |s|^alpha sw (power), -k1 |s|^(1/2) sw + v
+    (super-twisting, v its integral term; None is 0), u_eq unchanged. Discrete law: s_k+1 = C x_k+1 - C x_ref,k+1
+    with x_k+1 = Phi x_k + Gamma u_k set to (1 - q T_s) s_k - eps T_s sw(s_k), x_ref,k+1 = x_ref,k + T_s dx_ref,k:
+    u_eq = (C Gamma)^-1 (C x_ref,k+1 - C Phi x_k + s_k), u_sw = (C Gamma)^-1 (-q T_s s_k - eps T_s sw(s_k))."""
+    sw = reaching_direction(d, s)
+    law = d.switching
+    if law == "discrete":
+        T = float(d.T_s)
+        u_eq = d.CGamma_inv @ (d.C @ (x_ref + T * dx_ref) - d.C_Phi @ x + s)
+        return u_eq, d.CGamma_inv @ (-d.q * T * s - d.eps * T * sw)
+    if law == "constant_rate":
+        h = -d.eta * sw
+    elif law == "exponential_rate":
+        h = -d.eta * sw - d.k * s
+    elif law == "power_rate":
+        h = -d.k * np.abs(s) ** d.alpha * sw
+    else:  # super_twisting
+        h = -d.k1 * np.sqrt(np.abs(s)) * sw + (np.zeros(d.m) if v is None else np.asarray(v, float))
+    return u_eq, d.CB_inv @ h
+
+
 def control(d: Design, x: Sequence[float], x_ref: Sequence[float] | None = None,
-            dx_ref: Sequence[float] | None = None, s_prev: Sequence[float] | None = None) -> ControlOutput:
+            dx_ref: Sequence[float] | None = None, s_prev: Sequence[float] | None = None,
+            v: Sequence[float] | None = None) -> ControlOutput:
     """The FSMC law for one sample, in error coordinates e = x - x_ref.
 
     s = C e (4); phi = (CB)^T s (15); u_eq = -K_E e + (CB)^-1 C (dx_ref - A x_ref) (7)-(9) with the tracking term;
     u_sw,j = -gain_j * sw_j with gain of (14) (|e_i| for |x_i|) or (16), sw_j = sgn(phi_j) or sat(phi_j/phi_bl_j) when
     phi_bl_j > 0; u_fuzzy by (27) -u_Fm tanh(phi/sigma_phi) or (21) -gamma phi with gamma of (24)/(25);
     u = clip(u_eq + u_sw + u_fuzzy, -u_max, u_max) (28). s_prev is s of the previous sample (None on the first).
-    x_ref None means x_ref = 0 and dx_ref = 0 (regulation).
+    x_ref None means x_ref = 0 and dx_ref = 0 (regulation). The reaching laws (switching other than robust,
+    known_plant) replace u_sw (and for the discrete law u_eq) by reaching_control(); v is the super-twisting term.
     """
     m = d.m
     x = np.asarray(x, float)
@@ -348,11 +439,17 @@ def control(d: Design, x: Sequence[float], x_ref: Sequence[float] | None = None,
         u_eq = d.CB_inv @ (d.C @ (dx_ref - d.A @ x_ref)) - ks[:m]
     s = ks[m:]  # (4)
     phi = d.CB.T @ s  # (15)
-    sw = np.sign(phi)
-    if d.has_bl:
-        bl = d.phi_bl > 0.0
-        sw = np.where(bl, np.minimum(np.maximum(phi / np.where(bl, d.phi_bl, 1.0), -1.0), 1.0), sw)
-    u_sw = -d.switching_gain(e) * sw  # (14) / (16)
+    if d.switching in ("robust", "known_plant"):
+        sw = np.sign(phi)
+        if d.has_bl:
+            bl = d.phi_bl > 0.0
+            sw = np.where(bl, np.minimum(np.maximum(phi / np.where(bl, d.phi_bl, 1.0), -1.0), 1.0), sw)
+        u_sw = -d.switching_gain(e) * sw  # (14) / (16)
+    else:
+        zero = np.zeros(d.n)
+        u_eq, u_sw = reaching_control(d, x, zero if x_ref is None else x_ref,
+                                      zero if x_ref is None or dx_ref is None else np.asarray(dx_ref, float), s,
+                                      u_eq, v)
     if d.fuzzy == "tanh":
         u_f = -d.u_Fm * np.tanh(phi / d.sigma_phi)  # (27)
     elif d.fuzzy == "none":
@@ -460,16 +557,19 @@ def simulate(d: Design, x0: Sequence[float], T: float, N: int, q: int = 1,
     outs: dict[str, np.ndarray] = {k: np.zeros((N, m)) for k in ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi")}
     xs[0] = x
     s_prev = None
+    v = np.zeros(m)  # the super-twisting term, advanced after each sample by v <- v - T k2 sw(s)
     cache_key, cache = None, None
     perts = []
     for k in range(N):
         tk = k * T
         if reference is None:
-            o = control(d, x, None, None, s_prev)
+            o = control(d, x, None, None, s_prev, v)
         else:
             xr, dxr = reference(tk)
-            o = control(d, x, xr, dxr, s_prev)
+            o = control(d, x, xr, dxr, s_prev, v)
         s_prev = o.s
+        if d.switching == "super_twisting":
+            v = v - T * d.k2 * reaching_direction(d, o.s)
         for name in outs:
             outs[name][k] = getattr(o, name)
         p = perturbation(k, tk) if perturbation is not None else zero
@@ -561,8 +661,10 @@ def check_schema(doc: dict, where: str) -> None:
             raise DesignError(f"{where}: [{table}] missing key {k!r}")
         for k in sorted(keys - required - optional):
             raise DesignError(f"{where}: [{table}] unknown key {k!r}")
-    if len(set(doc["sliding"]) & {"poles", "C"}) != 1:
-        raise DesignError(f"{where}: [sliding] needs exactly one of 'poles' or 'C'")
+    if len(set(doc["sliding"]) & {"poles", "C", "method"}) != 1:
+        raise DesignError(f"{where}: [sliding] needs exactly one of 'poles', 'C' or 'method'")
+    if doc["sliding"].get("method", "lq") != "lq" or ("Q" in doc["sliding"]) != ("method" in doc["sliding"]):
+        raise DesignError(f"{where}: [sliding] method 'lq' goes with Q, and only it")
     law = doc["fuzzy"]["law"]
     if law not in FUZZY_PARAMS:
         raise DesignError(f"{where}: [fuzzy] law {law!r} is not one of {list(FUZZY_PARAMS)}")
@@ -586,10 +688,16 @@ def load_design(path: str | Path) -> Design:
     if "poles" in doc["sliding"]:
         poles = expand_poles(doc["sliding"]["poles"])
         C = sliding_surface(A, B, doc["sliding"]["poles"])
+    elif "method" in doc["sliding"]:
+        C = lq_surface(A, B, _matrix(doc["sliding"]["Q"], n, n, f"{where}: [sliding] Q"))
     else:
         C = _matrix(doc["sliding"]["C"], m, n, f"{where}: [sliding] C")
-    fz = doc["fuzzy"]
+    fz, sw = doc["fuzzy"], doc["switching"]
     get = lambda key: _vector(fz[key], m, f"{where}: [fuzzy] {key}") if key in fz else None  # noqa: E731
+    reach = {key: _vector(sw[key], m, f"{where}: [switching] {key}") for key in REACHING_DEFAULTS if key in sw}
+    if "L" in sw:  # k1 = 1.5 sqrt(L), k2 = 1.1 L (Levant's rule for |d'| <= L)
+        bound = _vector(sw["L"], m, f"{where}: [switching] L")
+        reach["k1"], reach["k2"] = 1.5 * np.sqrt(bound), 1.1 * bound
     return Design(A=A, B=B, C=C, delta=_vector(doc["bounds"]["delta"], n, f"{where}: [bounds] delta"),
                   epsilon=float(doc["bounds"]["epsilon"]),
                   upsilon=_vector(doc["bounds"]["upsilon"], m, f"{where}: [bounds] upsilon"),
@@ -598,7 +706,7 @@ def load_design(path: str | Path) -> Design:
                   fuzzy=fz["law"], u_Fm=get("u_Fm"), sigma_phi=get("sigma_phi"), gamma_m=get("gamma_m"),
                   sigma_s=get("sigma_s"), sigma_ds=get("sigma_ds"),
                   u_max=_vector(doc["limits"]["u_max"], m, f"{where}: [limits] u_max"),
-                  name=str(doc["design"]["name"]), poles=poles)
+                  name=str(doc["design"]["name"]), poles=poles, T_s=float(sw.get("T_s", 0.001)), **reach)
 
 
 def pole_errors(d: Design, poles: np.ndarray) -> tuple[np.ndarray, float]:
@@ -628,12 +736,14 @@ SCENARIO_SCHEMA: dict[str, tuple[set[str], set[str]]] = {
 REFERENCE_KINDS = ("zero", "step")
 DISTURBANCE_KINDS = ("none", "step")
 #: The design controller FMU's integer start values: fuzzy_mode 0..3 and switching_mode 0..1 select these laws
-#: (the FMU's documented encoding: 0 none, 1 (27), 2 (21) with (24), 3 (21) with (25); 0 (14), 1 (16)).
+#: (the FMU's documented encoding: 0 none, 1 (27), 2 (21) with (24), 3 (21) with (25); 0 (14), 1 (16), 2 constant
+#: rate, 3 exponential rate, 4 power rate, 5 super-twisting, 6 discrete).
 FUZZY_MODES: dict[int, str] = dict(enumerate(FUZZY_LAWS))
 SWITCHING_MODES: dict[int, str] = dict(enumerate(SWITCHING_LAWS))
 #: Controller start values a scenario may set element by element as "name[k]" (k from 1): the vector and its length.
 CONTROLLER_VECTORS: dict[str, str] = {"delta": "n", "upsilon": "m", "phi_bl": "m", "u_Fm": "m", "sigma_phi": "m",
-                                      "gamma_m": "m", "sigma_s": "m", "sigma_ds": "m", "u_max": "m"}
+                                      "gamma_m": "m", "sigma_s": "m", "sigma_ds": "m", "u_max": "m",
+                                      **{key: "m" for key in REACHING_DEFAULTS}}
 #: check_surface: the largest distance of a sliding eigenvalue from its requested pole, relative to max(1, |poles|).
 POLE_TOLERANCE = 1e-6
 #: check_surface: the largest |(CB - I)_jk| accepted.
@@ -733,7 +843,8 @@ class DesignScenario:
             raise DesignError(f"{self.path.name}: design '{d.name}' (m = {d.m}) has many surfaces for its poles "
                               "(Remark 2): pass the controller's C")
         vectors = {name: np.array(getattr(d, name), float) for name in CONTROLLER_VECTORS}
-        scalars: dict[str, object] = {"epsilon": d.epsilon, "fuzzy": d.fuzzy, "switching": d.switching}
+        scalars: dict[str, object] = {"epsilon": d.epsilon, "fuzzy": d.fuzzy, "switching": d.switching,
+                                      "T_s": d.T_s}
         for name, k, value in controller_starts(self.controller, d.n, d.m, f"{self.path.name}: [controller]"):
             if k is not None:
                 vectors[name][k] = value
@@ -744,6 +855,7 @@ class DesignScenario:
                 raise DesignError(f"fuzzy_mode must be one of {sorted(FUZZY_MODES)}, got {fuzzy_mode!r}")
             scalars["fuzzy"] = FUZZY_MODES[fuzzy_mode]
         model = Design(A=d.A, B=d.B, C=d.C if C is None else np.asarray(C, float), epsilon=float(scalars["epsilon"]),
+                       T_s=float(scalars["T_s"]),
                        switching=str(scalars["switching"]), fuzzy=str(scalars["fuzzy"]), name=d.name, poles=d.poles,
                        **vectors)
         if C is not None:
@@ -753,7 +865,7 @@ class DesignScenario:
 
 def controller_starts(controller: dict, n: int, m: int, where: str) -> list[tuple[str, int | None, object]]:
     """A scenario's [controller] start values as (field of Design, element index from 0 or None, value): "name[k]"
-    of CONTROLLER_VECTORS (k from 1 to n or m) an element, epsilon a float, fuzzy_mode 0..3 and switching_mode 0..1
+    of CONTROLLER_VECTORS (k from 1 to n or m) an element, epsilon, T_s a float, fuzzy_mode 0..3 and switching_mode 0..6
     their laws (fields fuzzy, switching). DesignError naming `where` and the key for any other key or value."""
     sizes, out = {"n": n, "m": m}, []
     for key, value in controller.items():
@@ -765,16 +877,16 @@ def controller_starts(controller: dict, n: int, m: int, where: str) -> list[tupl
             if not 1 <= k <= size:
                 raise DesignError(f"{where} {key!r}: index out of 1..{size}")
             out.append((name, k - 1, float(value)))
-        elif key == "epsilon":
-            out.append(("epsilon", None, float(value)))
+        elif key in ("epsilon", "T_s"):
+            out.append((key, None, float(value)))
         elif key == "fuzzy_mode" and value in FUZZY_MODES and float(value) == int(value):
             out.append(("fuzzy", None, FUZZY_MODES[int(value)]))
         elif key == "switching_mode" and value in SWITCHING_MODES and float(value) == int(value):
             out.append(("switching", None, SWITCHING_MODES[int(value)]))
         else:
             raise DesignError(f"{where} {key!r}: not a start value the oracle models (element starts "
-                              f"{', '.join(v + '[k]' for v in CONTROLLER_VECTORS)}, epsilon, fuzzy_mode 0..3, "
-                              "switching_mode 0..1)")
+                              f"{', '.join(v + '[k]' for v in CONTROLLER_VECTORS)}, epsilon, T_s, fuzzy_mode 0..3, "
+                              "switching_mode 0..6)")
     return out
 
 

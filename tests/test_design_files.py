@@ -203,7 +203,7 @@ BAD = [
     ("poles = [-2.0, -3.0]", "poles = [-2.0, 3.0]", "not in the open left half plane"),
     ("poles = [-2.0, -3.0]", "poles = [-2.0]", "gives 1 eigenvalues"),
     ("poles = [-2.0, -3.0]", "C = [[0.0, 1.0, 0.0]]", "C B is singular or ill-conditioned"),
-    ("poles = [-2.0, -3.0]", "poles = [-2.0, -3.0]\nC = [[1.0, 1.0, 1.0]]", "give exactly one of 'poles' and 'C'"),
+    ("poles = [-2.0, -3.0]", "poles = [-2.0, -3.0]\nC = [[1.0, 1.0, 1.0]]", "give exactly one of 'poles', 'C' and method = 'lq'"),
     ("epsilon = 0.2", "epsilon = 1.0", "[bounds] epsilon: = 1.0: must satisfy 0 <= epsilon < 1"),
     ("delta = [0.1, 0.1, 0.1]", "delta = [0.1, 0.1]", "[bounds] delta: has 2 entries, must have 3"),
     ("delta = [0.1, 0.1, 0.1]", "delta = [0.1, nan, 0.1]", "[bounds] delta: entries must be finite"),
@@ -216,7 +216,61 @@ BAD = [
     ("u_max = [10.0]", "u_max = [-1.0]", "[limits] u_max: entries must be > 0"),
     ('source = "made up for the test"\n', "", "[design] missing key 'source'"),
     ("[limits]", "[limits]\nu_min = [1.0]", "[limits] unknown key 'u_min'"),
+    # the LQ sliding matrix and the reaching laws (more in NEW_KEYS_BAD, checked without a build each)
+    ("poles = [-2.0, -3.0]", 'method = "lq"\nQ = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]',
+     "[sliding] Q: must be positive definite"),
+    ('law = "robust"', 'law = "power_rate"\nk = [1.0]\nalpha = [1.5]', "[switching] alpha: entries must satisfy 0 < alpha_j < 1"),
 ]
+
+#: Bad values of the keys of [sliding] method = "lq" and of the reaching laws: (old, new, message), in BASE.
+NEW_KEYS_BAD = [
+    ("poles = [-2.0, -3.0]", 'method = "lq"\nQ = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]', "[sliding] Q: is 2 x 3, must be 3 x 3"),
+    ("poles = [-2.0, -3.0]", 'method = "lq"\nQ = [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]',
+     "[sliding] Q: must be symmetric"),
+    ("poles = [-2.0, -3.0]", 'method = "lq"', "[sliding] Q: missing: method 'lq' needs"),
+    ("poles = [-2.0, -3.0]", 'poles = [-2.0, -3.0]\nQ = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]',
+     "[sliding] Q: is the weight of method = 'lq'"),
+    ("poles = [-2.0, -3.0]", 'poles = [-2.0, -3.0]\nmethod = "lq"\nQ = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]',
+     "give exactly one of 'poles', 'C' and method = 'lq'"),
+    ("poles = [-2.0, -3.0]", 'method = "pole"', "[sliding] key 'method'"),
+    ('law = "robust"', 'law = "sliding"', "[switching] key 'law'"),
+    ('law = "robust"', 'law = "constant_rate"', "[switching] eta: missing: law 'constant_rate' uses eta"),
+    ('law = "robust"', 'law = "constant_rate"\neta = [-1.0]', "[switching] eta: entries must be >= 0"),
+    ('law = "robust"', 'law = "constant_rate"\neta = [1.0, 2.0]', "[switching] eta: has 2 entries, must have 1"),
+    ('law = "robust"', 'law = "exponential_rate"\neta = [1.0]', "[switching] k: missing: law 'exponential_rate'"),
+    ('law = "robust"', 'law = "power_rate"\nk = [1.0]\nalpha = [0.0]', "[switching] alpha: entries must satisfy"),
+    ('law = "robust"', 'law = "super_twisting"\nk1 = [1.0]', "[switching] k2: missing: law 'super_twisting' needs"),
+    ('law = "robust"', 'law = "super_twisting"\nk1 = [1.0]\nk2 = [1.0]\nL = [1.0]', "[switching] L: give k1 and k2"),
+    ('law = "robust"', 'law = "super_twisting"\nL = [0.0]', "[switching] L: entries must be > 0"),
+    ('law = "robust"', 'law = "super_twisting"\nk1 = [1.0]\nk2 = [-1.0]', "[switching] k2: entries must be >= 0"),
+    ('law = "robust"', 'law = "discrete"\nq = [10.0]\neps = [1.0]', "[switching] T_s: missing: law 'discrete'"),
+    ('law = "robust"', 'law = "discrete"\nq = [200.0]\neps = [1.0]\nT_s = 0.01',
+     "[switching] q: q_j T_s = [2.0]: the discrete law needs 0 < q_j T_s < 1"),
+    ('law = "robust"', 'law = "discrete"\nq = [0.0]\neps = [1.0]\nT_s = 0.01', "the discrete law needs 0 < q_j T_s < 1"),
+    ('law = "robust"', 'law = "discrete"\nq = [10.0]\neps = [0.0]\nT_s = 0.01', "[switching] eps: entries must be > 0"),
+    ('law = "robust"', 'law = "discrete"\nq = [10.0]\neps = [1.0]\nT_s = -0.01', "[switching] T_s: = -0.01: must be"),
+]
+
+
+@pytest.mark.parametrize("old, new, message", NEW_KEYS_BAD, ids=[b[2][:40] for b in NEW_KEYS_BAD])
+def test_bad_new_key_is_one_line(tmp_path: Path, old: str, new: str, message: str) -> None:
+    """Each bad value of a key of method 'lq' or of the reaching laws: one InputError naming the file and the key
+    (the one-line exit-2 path of the build and the design command is the one BAD exercises)."""
+    assert old in BASE
+    path = write(tmp_path, BASE.replace(old, new, 1))
+    with pytest.raises(InputError) as caught:
+        load_design(path)
+    assert message in str(caught.value) and str(path) in str(caught.value), str(caught.value)
+    assert "\n" not in str(caught.value)
+
+
+def test_discrete_law_needs_an_invertible_c_gamma(tmp_path: Path) -> None:
+    """C Gamma not finite (an unstable plant over T_s = 1000 s overflows e^(A T_s)): one InputError naming T_s."""
+    text = BASE.replace("[-1.0, -2.0, -3.0]", "[1.0, 2.0, 3.0]").replace(
+        'law = "robust"', 'law = "discrete"\nq = [1e-4]\neps = [1.0]\nT_s = 1e3')
+    path = write(tmp_path, text)
+    with pytest.raises(InputError, match=r"\[switching\] T_s: C Gamma is singular or ill-conditioned"):
+        load_design(path)
 
 
 @pytest.mark.parametrize("old, new, message", BAD, ids=[b[2][:40] for b in BAD])
@@ -311,3 +365,71 @@ def test_every_example_design_fmu_passes_its_acceptance(name: str) -> None:
     results = run_design_acceptance(ROOT / "dist" / f"{name}.fmu", ROOT / "dist" / f"{name}_plant.fmu",
                                     ROOT / "designs" / f"{name}.toml")
     assert len(results) == 3 and all(r.passed for r in results), [(r.name, r.summary) for r in results]
+
+
+LQ_CASES = [(3, 1, 11), (4, 2, 12), (5, 2, 13), (6, 3, 14)]
+
+
+@pytest.mark.parametrize("n, m, seed", LQ_CASES)
+def test_lq_sliding_motion_is_the_reduced_lq_loop(n: int, m: int, seed: int) -> None:
+    """[sliding] method = "lq": on s = 0 the motion z1' = (A11 - A12 K_C) z1 (K_C read back from C in the regular
+    form) has the cost int x^T Q x dt = z1(0)^T W z1(0), W from a Lyapunov equation; W equals the Riccati solution
+    P of the reduced LQ problem with the cross term (the sliding motion is the LQ closed loop, and no other gain of
+    the surface does better: a perturbed K_C costs more); the oracle's Hamiltonian solution gives the same C; Q
+    scaled by 7 gives the same C; the normalisation is that of poles (c_n = 1, or CB = I)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from harness.design.synthesis import design_lq_switching_matrix, lq_reduced_problem
+    from reference_data import design_oracle as oracle
+
+    rng = np.random.default_rng(seed)
+    A, B = rng.standard_normal((n, n)), rng.standard_normal((n, m))
+    R = rng.standard_normal((n, n))
+    Q = R @ R.T + 0.1 * np.eye(n)  # full: Q12 != 0 in the regular form
+    C, P = design_lq_switching_matrix(A, B, Q)
+    T, A11, A12, Q11, Q12, Q22 = lq_reduced_problem(A, B, Q)
+    assert np.abs(Q12).max() > 1e-3  # the cross term is there
+    k = n - m
+    CT = C @ T.T                                    # s = C T^T z = C1 z1 + C2 z2
+    K_C = np.linalg.solve(CT[:, k:], CT[:, :k])     # s = 0: z2 = -K_C z1
+
+    def cost(K: np.ndarray) -> np.ndarray:
+        closed = A11 - A12 @ K
+        weight = np.vstack([np.eye(k), -K]).T @ (T @ Q @ T.T) @ np.vstack([np.eye(k), -K])
+        return solve_continuous_lyapunov(closed.T, -weight)
+
+    np.testing.assert_allclose(cost(K_C), P, rtol=1e-8, atol=1e-10 * np.abs(P).max())
+    for _ in range(3):
+        worse = cost(K_C + 1e-3 * rng.standard_normal(K_C.shape))
+        assert np.linalg.eigvalsh(worse - P).min() > -1e-10 * np.abs(P).max() and np.trace(worse) > np.trace(P)
+    np.testing.assert_allclose(C, oracle.lq_surface(A, B, Q), rtol=1e-8, atol=1e-10 * np.abs(C).max())
+    np.testing.assert_allclose(design_lq_switching_matrix(A, B, 7.0 * Q)[0], C, rtol=1e-9,
+                               atol=1e-11 * np.abs(C).max())
+    if m == 1:
+        assert C[0, -1] == 1.0
+    else:
+        np.testing.assert_allclose(C @ B, np.eye(m), atol=1e-12)
+    eig = np.linalg.eigvals(A - B @ np.linalg.solve(C @ B, C @ A))
+    sliding = np.sort_complex(eig[np.argsort(np.abs(eig))[m:]])
+    np.testing.assert_allclose(sliding, np.sort_complex(np.linalg.eigvals(A11 - A12 @ K_C)), rtol=1e-7, atol=1e-9)
+    assert np.all(sliding.real < 0)
+
+
+def test_design_command_prints_the_lq_sliding_eigenvalues_and_the_band(tmp_path: Path) -> None:
+    """`design` on an LQ design with the discrete law: how C was made, the sliding eigenvalues (for the triple
+    integrator chain with Q = I the reduced problem is x1'' = u: K = [1, sqrt 3], -sqrt3/2 +- i/2)
+    and the quasi-sliding band eps T_s / (1 - q T_s)."""
+    text = BASE.replace("poles = [-2.0, -3.0]", 'method = "lq"\nQ = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]')
+    text = text.replace("[-1.0, -2.0, -3.0]", "[0.0, 0.0, 0.0]").replace(
+        'law = "robust"', 'law = "discrete"\nq = [50.0]\neps = [2.0]\nT_s = 0.01')
+    result = subprocess.run([sys.executable, "-m", "harness", "design", str(write(tmp_path, text))],
+                            capture_output=True, text=True, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert "quadratic minimization" in result.stdout
+    design = load_design(tmp_path / "toy.toml")
+    np.testing.assert_allclose(design.C, [[1.0, np.sqrt(3.0), 1.0]], rtol=1e-12)
+    for pole in design.sliding_poles():
+        assert f"sliding: {pole:.10g}" in result.stdout
+    np.testing.assert_allclose(np.sort_complex(design.sliding_poles()), [complex(-np.sqrt(3) / 2, -0.5),
+                                                                         complex(-np.sqrt(3) / 2, 0.5)], rtol=1e-12)
+    assert f"quasi-sliding band eps_j T_s / (1 - q_j T_s) = {[2.0 * 0.01 / (1 - 0.5)]}" in result.stdout

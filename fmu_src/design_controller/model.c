@@ -4,7 +4,17 @@
  *   e = x - x_ref,  u = sat(u_eq + u_sw + u_fuzzy, u_max)   (28)
  *
  * K_E, CB and (CB)^-1 C are computed from the parameters A, B, C at initialization; the law is memoryless except for
- * s latched at each fmi2DoStep (Delta s of (24)).
+ * s latched at each fmi2DoStep (Delta s of (24)) and the super-twisting term v (switching_mode 5).
+ *
+ * switching_mode 2..6 replace the paper's u_sw by a reaching law on s = C e (docs/designs.md): with s' = h(s) for the
+ * nominal plant, u_sw = (CB)^-1 h(s), and sw(s_j) = sat(s_j / phi_bl_j) where phi_bl_j > 0, else sgn(s_j):
+ *   2 constant rate (Gao and Hung 1993)     h_j = -eta_j sw(s_j)
+ *   3 exponential rate                      h_j = -eta_j sw(s_j) - k_j s_j
+ *   4 power rate                            h_j = -k_j |s_j|^alpha_j sw(s_j)
+ *   5 super-twisting (Levant 1993)          h_j = -k1_j |s_j|^(1/2) sw(s_j) + v_j,  v_j <- v_j - h k2_j sw(s_j) per step
+ *   6 discrete-time (Gao, Wang, Homaifa 1995), with Phi = e^(A T_s), Gamma = int_0^T_s e^(A t) dt B:
+ *     u = (C Gamma)^-1 (C x_ref,k+1 - C Phi x_k + s_k)  [u_eq: s_k+1 = s_k]
+ *       + (C Gamma)^-1 (-q T_s s_k - eps T_s sw(s_k)) [u_sw],  x_ref,k+1 = x_ref,k + T_s dx_ref,k
  */
 #include <math.h>
 #include <stdio.h>
@@ -37,6 +47,80 @@ static double fuzzy_gamma(const ModelData *data, int j, double s, int use_delta)
     return gamma_m * large_s;                                                             /* (25) */
 }
 
+/* sgn(s_j), or sat(s_j / phi_bl_j) inside a boundary layer phi_bl_j > 0 (the reaching laws, switching_mode 2..6) */
+static double reaching_direction(const ModelData *data, int j, double s) {
+    const double width = REAL(phi_bl)[j];
+    return width > 0 ? sat(s / width) : sgn(s);
+}
+
+/* The reaching laws, switching_mode 2..6: u_sw = (CB)^-1 h(s) (modes 2..5) and, for the discrete law (mode 6), its
+ * own u_eq and u_sw; x, x_ref, dx_ref are the law's coordinates, s = C (x - x_ref). */
+static void reaching_law(const ModelData *data, const double *x, const double *x_ref, const double *dx_ref,
+                         const double s[M], double law_eq[M], double law_sw[M]) {
+    const int mode = data->integer[I_switching_mode];
+    const double *inv = mode == 6 ? INTERNAL(CGamma_inv) : INTERNAL(CB_inv);
+    double h[M], reach_eq[M];
+    int i, j, k;
+    for (j = 0; j < M; j++) {
+        const double dir = reaching_direction(data, j, s[j]);
+        reach_eq[j] = 0.0;
+        switch (mode) {
+        case 2: h[j] = -REAL(eta)[j] * dir; break;                                    /* constant rate */
+        case 3: h[j] = -REAL(eta)[j] * dir - REAL(k)[j] * s[j]; break;                 /* exponential rate */
+        case 4: h[j] = -REAL(k)[j] * pow(fabs(s[j]), REAL(alpha)[j]) * dir; break;     /* power rate */
+        case 5: h[j] = -REAL(k1)[j] * sqrt(fabs(s[j])) * dir + INTERNAL(v_st)[j]; break; /* super-twisting */
+        default: {                                                                     /* 6: discrete */
+            const double T = *REAL(T_s);
+            reach_eq[j] = s[j]; /* C x_ref,k+1 - C Phi x_k + s_k */
+            for (i = 0; i < N; i++)
+                reach_eq[j] += REAL(C)[j * N + i] * (x_ref[i] + T * dx_ref[i]) - INTERNAL(C_Phi)[j * N + i] * x[i];
+            h[j] = -REAL(q)[j] * T * s[j] - REAL(eps)[j] * T * dir; /* s_k+1 - s_k of the reaching law */
+        }
+        }
+    }
+    for (j = 0; j < M; j++) {
+        law_eq[j] = law_sw[j] = 0.0;
+        for (k = 0; k < M; k++) {
+            law_eq[j] += inv[j * M + k] * reach_eq[k];
+            law_sw[j] += inv[j * M + k] * h[k];
+        }
+    }
+}
+
+/* Discrete law (switching_mode 6): C Phi and (C Gamma)^-1 from [[A, B], [0, 0]] T_s; rcond 0 if not computable. */
+static void discrete_model(ModelData *data) {
+    double aug[(N + M) * (N + M)], ex[(N + M) * (N + M)], c_gamma[M * M];
+    const int w = N + M;
+    const double T = *REAL(T_s);
+    int i, j, k;
+    for (k = 0; k < w * w; k++) aug[k] = 0.0;
+    for (i = 0; i < N; i++) {
+        for (k = 0; k < N; k++) aug[i * w + k] = REAL(A)[i * N + k] * T;
+        for (k = 0; k < M; k++) aug[i * w + N + k] = REAL(B)[i * M + k] * T;
+    }
+    *INTERNAL(rcond_CGamma) = 0.0;
+    if (linalg_expm(w, aug, ex)) return;
+    for (j = 0; j < M; j++) {
+        for (i = 0; i < N; i++) {
+            double c_phi = 0.0;
+            for (k = 0; k < N; k++) c_phi += REAL(C)[j * N + k] * ex[k * w + i];
+            INTERNAL(C_Phi)[j * N + i] = c_phi;
+        }
+        for (i = 0; i < M; i++) {
+            c_gamma[j * M + i] = 0.0;
+            for (k = 0; k < N; k++) c_gamma[j * M + i] += REAL(C)[j * N + k] * ex[k * w + N + i];
+        }
+    }
+    *INTERNAL(rcond_CGamma) = linalg_inverse(M, c_gamma, INTERNAL(CGamma_inv));
+    if (!(*INTERNAL(rcond_CGamma) >= RCOND_MIN))
+        for (k = 0; k < M * M; k++) INTERNAL(CGamma_inv)[k] = 0.0;
+    for (k = 0; k < M * N; k++)
+        if (!isfinite(INTERNAL(C_Phi)[k])) {
+            *INTERNAL(rcond_CGamma) = 0.0;
+            INTERNAL(C_Phi)[k] = 0.0;
+        }
+}
+
 /* (4) s = C e */
 static void sliding_function(const ModelData *data, double s[M]) {
     int i, j;
@@ -49,7 +133,8 @@ static void sliding_function(const ModelData *data, double s[M]) {
 void model_calculate_outputs(ModelData *data) {
     const double epsilon = *REAL(epsilon);
     const double *k_e = REAL(K_E), *cb = INTERNAL(CB), *cb_inv_c = INTERNAL(CB_inv_C);
-    double e[N], tracking[N], s[M];
+    double e[N], tracking[N], s[M], law_eq[M] = {0.0}, law_sw[M] = {0.0};
+    const int mode = data->integer[I_switching_mode];
     int i, j, k;
     for (i = 0; i < N; i++) {
         e[i] = REAL(x)[i] - REAL(x_ref)[i];
@@ -57,17 +142,20 @@ void model_calculate_outputs(ModelData *data) {
         for (k = 0; k < N; k++) tracking[i] -= REAL(A)[i * N + k] * REAL(x_ref)[k];
     }
     sliding_function(data, s);
+    if (mode >= 2) reaching_law(data, REAL(x), REAL(x_ref), REAL(dx_ref), s, law_eq, law_sw);
     for (j = 0; j < M; j++) {
         double phi = 0.0, u_eq = 0.0, gain = REAL(upsilon)[j], u_fuzzy = 0.0, direction, u_sw;
         for (k = 0; k < M; k++) phi += cb[k * M + j] * s[k]; /* (15) phi_j = s^T C b_j */
         /* (8)-(9) u_E = -K_E e, plus (CB)^-1 C (dx_ref - A x_ref) that keeps s' = 0 along the reference (7) */
         for (i = 0; i < N; i++) u_eq += -k_e[j * N + i] * e[i] + cb_inv_c[j * N + i] * tracking[i];
-        if (data->integer[I_switching_mode] == 0) { /* (14) with |e_i| for |x_i|; else (16): upsilon_j alone */
+        if (mode == 0) { /* (14) with |e_i| for |x_i|; else (16): upsilon_j alone */
             for (i = 0; i < N; i++) gain += (REAL(delta)[i] + epsilon * fabs(k_e[j * N + i])) * fabs(e[i]);
             gain /= 1.0 - epsilon;
         }
         direction = REAL(phi_bl)[j] > 0 ? sat(phi / REAL(phi_bl)[j]) : sgn(phi);
         u_sw = -gain * direction;
+        if (mode >= 2) u_sw = law_sw[j]; /* a reaching law instead of (14)/(16) */
+        if (mode == 6) u_eq = law_eq[j]; /* the discrete law's own equivalent control */
         switch (data->integer[I_fuzzy_mode]) {
         case 1: u_fuzzy = -REAL(u_Fm)[j] * tanh(phi / REAL(sigma_phi)[j]); break; /* (27) */
         case 2: u_fuzzy = -fuzzy_gamma(data, j, s[j], 1) * phi; break;            /* (21) with (24) */
@@ -86,7 +174,7 @@ void model_calculate_outputs(ModelData *data) {
 
 /* CB, (CB)^-1 C and (9) K_E = (CB)^-1 C A from the parameters; K_E = 0 if CB is singular (validate reports it). */
 void model_initialize(ModelData *data) {
-    double cb_inv[M * M];
+    double *cb_inv = INTERNAL(CB_inv);
     double *cb = INTERNAL(CB), *cb_inv_c = INTERNAL(CB_inv_C), *k_e = REAL(K_E);
     int i, j, k;
     for (j = 0; j < M; j++)
@@ -95,8 +183,10 @@ void model_initialize(ModelData *data) {
             for (i = 0; i < N; i++) cb[j * M + k] += REAL(C)[j * N + i] * REAL(B)[i * M + k];
         }
     *INTERNAL(rcond_CB) = linalg_inverse(M, cb, cb_inv);
+    if (data->integer[I_switching_mode] == 6) discrete_model(data);
     if (!(*INTERNAL(rcond_CB) >= RCOND_MIN)) {
         for (k = 0; k < M * N; k++) cb_inv_c[k] = k_e[k] = 0.0;
+        for (k = 0; k < M * M; k++) cb_inv[k] = 0.0;
         return;
     }
     for (j = 0; j < M; j++)
@@ -111,23 +201,54 @@ void model_initialize(ModelData *data) {
         }
 }
 
+/* The discrete law's conditions (switching_mode 6): C Gamma invertible, 0 < q_j T_s < 1, eps_j > 0. */
+static int validate_reaching_law(const ModelData *data, char msg[MODEL_MSG_LEN]) {
+    const double T = *REAL(T_s);
+    int j;
+    if (data->integer[I_switching_mode] != 6) return 0;
+    if (!(*INTERNAL(rcond_CGamma) >= RCOND_MIN)) {
+        snprintf(msg, MODEL_MSG_LEN, "C Gamma (Gamma = int_0^T_s e^(A t) dt B, T_s = %g) is singular, ill-conditioned "
+                 "or not finite (reciprocal condition number %.3g < %g): the discrete reaching law does not exist", T,
+                 *INTERNAL(rcond_CGamma), RCOND_MIN);
+        return 1;
+    }
+    for (j = 0; j < M; j++) {
+        if (!(REAL(q)[j] * T > 0.0 && REAL(q)[j] * T < 1.0)) {
+            snprintf(msg, MODEL_MSG_LEN, "q[%d] T_s = %g: the discrete reaching law needs 0 < q_j T_s < 1", j + 1,
+                     REAL(q)[j] * T);
+            return 1;
+        }
+        if (!(REAL(eps)[j] > 0.0)) {
+            snprintf(msg, MODEL_MSG_LEN, "eps[%d] = %g: the discrete reaching law needs eps_j > 0", j + 1, REAL(eps)[j]);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
     if (!(*INTERNAL(rcond_CB) >= RCOND_MIN)) {
         snprintf(msg, MODEL_MSG_LEN, "C B is singular or ill-conditioned (reciprocal condition number %.3g < %g): "
                  "(9) K_E = (CB)^-1 C A does not exist; check the parameters A, B, C", *INTERNAL(rcond_CB), RCOND_MIN);
         return 1;
     }
-    return 0;
+    return validate_reaching_law(data, msg);
 }
 
 int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) {
     double s[M];
+    const int mode = data->integer[I_switching_mode];
     int j;
     (void)t;
-    (void)h;
-    (void)msg;
+    if (mode == 6 && !(fabs(h - *REAL(T_s)) <= 1e-9 * *REAL(T_s))) {
+        snprintf(msg, MODEL_MSG_LEN, "communicationStepSize = %.17g is not the controller period T_s = %.17g of the "
+                 "discrete reaching law (switching_mode 6)", h, *REAL(T_s));
+        return 1;
+    }
     sliding_function(data, s); /* latch s for Delta s in (24) at the next sample */
     for (j = 0; j < M; j++) INTERNAL(s_prev)[j] = s[j];
+    if (mode == 5) /* super-twisting: v_j <- v_j - h k2_j sw(s_j), explicit Euler over the step just taken */
+        for (j = 0; j < M; j++) INTERNAL(v_st)[j] -= h * REAL(k2)[j] * reaching_direction(data, j, s[j]);
     *INTERNAL(has_prev) = 1.0;
     return 0;
 }

@@ -37,12 +37,17 @@ class Plant(Strict):
 
 
 class Sliding(Strict):
-    """The switching function s = C x (4): C given, or designed from n - m sliding poles."""
+    """The switching function s = C x (4): C given, designed from n - m sliding poles, or by quadratic
+    minimization (method = 'lq' with Q): exactly one of the three."""
 
     poles: list[float | list[float]] | None = Field(
         default=None, description="n - m sliding eigenvalues; a real pole is a number, a complex pair [re, im] "
         "(re +- i im, counted as two); K_E places them and m eigenvalues at 0 (Remark 2)")
     C: Matrix | None = Field(default=None, description="m x n switching-function matrix, given instead of poles")
+    method: Literal["lq"] | None = Field(default=None, description="'lq': C by quadratic minimization (Utkin and "
+                                         "Young 1978) of int x^T Q x dt over the sliding motion, instead of poles "
+                                         "or C (needs Q)")
+    Q: Matrix | None = Field(default=None, description="n x n symmetric positive definite weight of method 'lq'")
 
 
 class Bounds(Strict):
@@ -54,11 +59,34 @@ class Bounds(Strict):
 
 
 class Switching(Strict):
-    """The switching control."""
+    """The switching control: the paper's (14)/(16), or a reaching law on s = C e (docs/designs.md). The keys of the
+    reaching laws may be given for any law (the FMU carries them all, so a tool can switch switching_mode); those
+    not given take their defaults: eta, k, k1, k2, q, eps 0, alpha 0.5, T_s 0.001."""
 
-    law: Literal["robust", "known_plant"] = Field(description="'robust': (14); 'known_plant': (16)")
-    phi_bl: list[float] = Field(description="m boundary-layer widths on phi_j (15): 0 is sgn(phi_j), > 0 is "
-                                "sat(phi_j / phi_bl_j)")
+    law: Literal["robust", "known_plant", "constant_rate", "exponential_rate", "power_rate", "super_twisting",
+                 "discrete"] = Field(
+        description="'robust': (14); 'known_plant': (16); 'constant_rate': h_j = -eta_j sw(s_j); "
+        "'exponential_rate': h_j = -eta_j sw(s_j) - k_j s_j; 'power_rate': h_j = -k_j |s_j|^alpha_j sw(s_j); "
+        "'super_twisting': h_j = -k1_j |s_j|^(1/2) sw(s_j) + v_j, v_j' = -k2_j sw(s_j); 'discrete': the "
+        "discrete-time reaching law s_k+1 = (1 - q T_s) s_k - eps T_s sw(s_k); u_sw = (CB)^-1 h for the reaching laws")
+    phi_bl: list[float] = Field(description="m boundary-layer widths: for (14)/(16) on phi_j (15), for the reaching "
+                                "laws on s_j; 0 is sgn, > 0 is sat(phi_j / phi_bl_j) or sat(s_j / phi_bl_j)")
+    eta: list[float] | None = Field(default=None, description="m rates eta_j >= 0 of 'constant_rate' and "
+                                    "'exponential_rate' (needed there)")
+    k: list[float] | None = Field(default=None, description="m gains k_j >= 0 of 'exponential_rate' and 'power_rate' "
+                                  "(needed there)")
+    alpha: list[float] | None = Field(default=None, description="m exponents 0 < alpha_j < 1 of 'power_rate' "
+                                      "(needed there)")
+    k1: list[float] | None = Field(default=None, description="m super-twisting gains k1_j >= 0 (with k2, or L)")
+    k2: list[float] | None = Field(default=None, description="m super-twisting gains k2_j >= 0 (with k1, or L)")
+    L: list[float] | None = Field(default=None, description="m bounds L_j > 0 on the rate of the matched "
+                                  "disturbance |d_j'| <= L_j, instead of k1, k2: k1 = 1.5 sqrt(L), k2 = 1.1 L")
+    q: list[float] | None = Field(default=None, description="m rates q_j of 'discrete', 0 < q_j T_s < 1 "
+                                  "(needed there)")
+    eps: list[float] | None = Field(default=None, description="m switching rates eps_j > 0 of 'discrete' "
+                                    "(needed there)")
+    T_s: float | None = Field(default=None, description="controller period T_s > 0 of 'discrete' (needed there); "
+                              "every doStep of the controller FMU must have this size")
 
 
 class Fuzzy(Strict):

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from harness.design.reaching import quasi_sliding_band
 from harness.design.synthesis import Design
 from harness.design.uncertainty import UncertainModel
 
@@ -23,13 +24,37 @@ def pole_errors(design: Design) -> list[tuple[complex, complex, float]]:
     return [(design.requested_poles[r], achieved[c], float(cost[r, c])) for r, c in zip(rows, cols)]
 
 
+def reaching_law_text(design: Design) -> list[str]:
+    """The lines on a reaching law ([switching] law other than robust/known_plant): its equation and parameters,
+    the super-twisting gains, the discrete law's quasi-sliding band eps_j T_s / (1 - q_j T_s)."""
+    r, law = design.reaching, design.switching_law
+    equation = {"constant_rate": "h_j = -eta_j sw(s_j)", "exponential_rate": "h_j = -eta_j sw(s_j) - k_j s_j",
+                "power_rate": "h_j = -k_j |s_j|^alpha_j sw(s_j)",
+                "super_twisting": "h_j = -k1_j |s_j|^(1/2) sw(s_j) + v_j, v_j <- v_j - T k2_j sw(s_j) per step",
+                "discrete": "s_k+1 = (1 - q_j T_s) s_k - eps_j T_s sw(s_k)"}[law]
+    used = {"constant_rate": ("eta",), "exponential_rate": ("eta", "k"), "power_rate": ("k", "alpha"),
+            "super_twisting": ("k1", "k2"), "discrete": ("q", "eps")}[law]
+    lines = [f"reaching law '{law}' on s = C e, u_sw = (CB)^-1 h(s): {equation}",
+             "  sw(s_j) = " + ", ".join("sgn(s_%d)" % (j + 1) if w <= 0 else f"sat(s_{j + 1} / {w:g})"
+                                        for j, w in enumerate(design.phi_bl)),
+             "  " + ", ".join(f"{key} = {r[key].tolist()}" for key in used)]
+    if law == "constant_rate":
+        lines.append("  reaching time |s_j(0)| / eta_j (continuous time, sgn)")
+    if law == "discrete":
+        band = quasi_sliding_band(r["q"], r["eps"], design.T_s)
+        lines.append(f"  T_s = {design.T_s:g}; quasi-sliding band eps_j T_s / (1 - q_j T_s) = {band.tolist()}")
+    return lines
+
+
 def summary(design: Design, at: np.ndarray | None = None) -> str:
     """The text the design command prints: sizes, C, K_E, CB, eigenvalues, a switching gain, the bounds."""
     n, m = design.n, design.m
     lines = [f"design '{design.name}' ({design.path}): n = {n} states, m = {m} inputs", design.description, ""]
-    how = ("given in [sliding] C" if design.requested_poles is None else
-           "designed from [sliding] poles in the regular form, normalised "
-           + ("c_n = 1 (Remark 3)" if m == 1 else "CB = I (Remark 2 leaves C free up to this choice)"))
+    norm = "c_n = 1 (Remark 3)" if m == 1 else "CB = I (Remark 2 leaves C free up to this choice)"
+    how = {"C": "given in [sliding] C",
+           "poles": "designed from [sliding] poles in the regular form, normalised " + norm,
+           "lq": "designed by quadratic minimization of int x^T Q x dt over the sliding motion ([sliding] method = "
+                 "'lq', the reduced LQ problem in the regular form), normalised " + norm}[design.sliding_method]
     lines += [f"C: {how}", *_matrix_text("C", design.C)[1:], ""]
     lines += [*_matrix_text("CB", design.CB), f"  reciprocal condition number {1 / np.linalg.cond(design.CB, 1):.3g}",
               ""]
@@ -46,10 +71,13 @@ def summary(design: Design, at: np.ndarray | None = None) -> str:
     e = np.zeros(n) if at is None else at
     if at is None:
         e[0] = 1.0
-    law = "(16): upsilon_j" if design.switching_law == "known_plant" else \
-        "(14): (upsilon_j + sum_i (delta_i + epsilon |K_E,ji|) |e_i|) / (1 - epsilon)"
-    gain = design.switching_gain(e)
-    lines += ["", f"switching gain {law}", f"  at e = x - x_ref = {e.tolist()}: {gain.tolist()}"]
+    if design.switching_law in ("robust", "known_plant"):
+        law = "(16): upsilon_j" if design.switching_law == "known_plant" else \
+            "(14): (upsilon_j + sum_i (delta_i + epsilon |K_E,ji|) |e_i|) / (1 - epsilon)"
+        gain = design.switching_gain(e)
+        lines += ["", f"switching gain {law}", f"  at e = x - x_ref = {e.tolist()}: {gain.tolist()}"]
+    else:
+        lines += ["", *reaching_law_text(design)]
     lines += ["", f"bounds (3): delta = {design.delta.tolist()}, epsilon = {design.epsilon:g}, "
               f"upsilon = {design.upsilon.tolist()}"]
     table = design.raw.uncertainty

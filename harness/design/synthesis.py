@@ -21,6 +21,7 @@ import numpy as np
 
 from harness.errors import InputError
 from harness.inputs.schema import load_toml
+from harness.design.reaching import SWITCHING_LAWS, check_discrete, reaching_parameters  # noqa: F401 (re-export)
 from harness.design.schema import DesignFile
 
 #: The smallest reciprocal condition number of CB accepted (the controller FMU uses the same limit).
@@ -30,7 +31,6 @@ N_MAX = 20
 #: Fuzzy law -> (fuzzy_mode of the FMU, the parameters it uses).
 FUZZY_LAWS = {"none": (0, ()), "tanh": (1, ("u_Fm", "sigma_phi")),
               "gamma_delta": (2, ("gamma_m", "sigma_s", "sigma_ds")), "gamma": (3, ("gamma_m", "sigma_s"))}
-SWITCHING_LAWS = {"robust": 0, "known_plant": 1}
 #: Defaults of fuzzy parameters a law does not use (the FMU still carries them, so a tool can switch fuzzy_mode).
 FUZZY_DEFAULTS = {"u_Fm": 0.0, "sigma_phi": 1.0, "gamma_m": 0.0, "sigma_s": 1.0, "sigma_ds": 1.0}
 
@@ -61,6 +61,10 @@ class Design:
     state_units: list[str] = field(default_factory=list)  # n units ("" = unit-less)
     input_names: list[str] = field(default_factory=list)  # m names ([plant] inputs; default u1..um)
     input_units: list[str] = field(default_factory=list)  # m units ("" = unit-less)
+    reaching: dict[str, np.ndarray] = field(default_factory=dict)  # eta, k, alpha, k1, k2, q, eps (m each)
+    T_s: float = 0.001  # the discrete reaching law's controller period
+    sliding_method: str = "poles"  # how C came: "poles", "C" (given) or "lq" (quadratic minimization)
+    Q: np.ndarray | None = None  # the n x n weight of method "lq"
 
     @property
     def n(self) -> int:
@@ -103,6 +107,8 @@ class Design:
             "fuzzy_mode": FUZZY_LAWS[self.fuzzy_law][0], "switching_mode": SWITCHING_LAWS[self.switching_law],
         }
         values.update({k: v.tolist() for k, v in self.fuzzy.items()})
+        values.update({k: v.tolist() for k, v in self.reaching.items()})
+        values["T_s"] = self.T_s
         return values
 
     def plant_parameters(self) -> dict[str, object]:
@@ -197,6 +203,19 @@ def _poles(path: Path, raw: list[float | list[float]], count: int) -> np.ndarray
     return np.array(poles)
 
 
+def _weight(path: Path, rows: list[list[float]] | None, n: int) -> np.ndarray:
+    """The n x n weight Q of method 'lq', symmetric positive definite, or InputError naming [sliding] Q."""
+    if rows is None:
+        raise _fail(path, "[sliding] Q", "missing: method 'lq' needs the n x n weight Q")
+    Q = _matrix(path, "[sliding] Q", rows, (n, n))
+    if not np.allclose(Q, Q.T, rtol=1e-12, atol=0.0):
+        raise _fail(path, "[sliding] Q", "must be symmetric")
+    low = float(np.linalg.eigvalsh(Q).min())
+    if not low > 1e-12 * float(np.abs(Q).max()):
+        raise _fail(path, "[sliding] Q", f"must be positive definite (smallest eigenvalue {low:.3g})")
+    return Q
+
+
 def controllable(A: np.ndarray, B: np.ndarray) -> tuple[bool, float]:
     """PBH test: (A, B) is controllable iff [A - lambda I, B] has full row rank at every eigenvalue lambda of A.
     Returns the verdict and the smallest relative singular value seen."""
@@ -232,15 +251,46 @@ def _place(A11: np.ndarray, A12: np.ndarray, poles: np.ndarray) -> np.ndarray:
     raise np.linalg.LinAlgError("no single-input combination of the sliding subsystem is controllable")
 
 
-def design_switching_matrix(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> np.ndarray:
-    """C (m x n) whose sliding motion has the given n - m poles, normalised c_n = 1 (m = 1) or CB = I (m > 1)."""
+def regular_form(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(T, A11, A12): the orthogonal T with T B = [0; B2] and the blocks of z1' = A11 z1 + A12 z2, z = T x."""
     n, m = B.shape
     q, _ = np.linalg.qr(B, mode="complete")          # columns: range(B) first, then its orthogonal complement
     T = np.vstack([q[:, m:].T, q[:, :m].T])          # T B = [0; B2]
     At = T @ A @ T.T
-    A11, A12 = At[:n - m, :n - m], At[:n - m, n - m:]
-    F = _place(A11, A12, poles)
-    surface = np.hstack([F, np.eye(m)]) @ T          # [F I] T: s = 0 iff z2 = -F z1
+    return T, At[:n - m, :n - m], At[:n - m, n - m:]
+
+
+def design_switching_matrix(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """C (m x n) whose sliding motion has the given n - m poles, normalised c_n = 1 (m = 1) or CB = I (m > 1)."""
+    T, A11, A12 = regular_form(A, B)
+    return _normalised_surface(B, np.hstack([_place(A11, A12, poles), np.eye(B.shape[1])]) @ T)
+
+
+def lq_reduced_problem(A: np.ndarray, B: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(T, A11, A12, Q11, Q12, Q22): the regular form and Q in its coordinates, T Q T^T = [[Q11, Q12], [Q12^T, Q22]],
+    so that x^T Q x = z1^T Q11 z1 + 2 z1^T Q12 z2 + z2^T Q22 z2 with z2 the reduced system's control."""
+    T, A11, A12 = regular_form(A, B)
+    k = A11.shape[0]
+    Qz = T @ Q @ T.T
+    return T, A11, A12, Qz[:k, :k], Qz[:k, k:], Qz[k:, k:]
+
+
+def design_lq_switching_matrix(A: np.ndarray, B: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(C, P) by quadratic minimization (Utkin and Young 1978): the sliding motion z1' = A11 z1 + A12 z2 with
+    z2 = -K z1 minimising int x^T Q x dt (cross term Q12 included) is the LQ regulator of the reduced system,
+    K = Q22^-1 (A12^T P + Q12^T) with P the stabilising solution of the Riccati equation with cross term; then
+    C = S2 [K I] T normalised as for poles. P gives the optimal cost z1(0)^T P z1(0) of a motion from z1(0)."""
+    from scipy.linalg import solve_continuous_are  # here, not at the top (see _place)
+
+    T, A11, A12, Q11, Q12, Q22 = lq_reduced_problem(A, B, Q)
+    P = solve_continuous_are(A11, A12, Q11, Q22, s=Q12)
+    K = np.linalg.solve(Q22, A12.T @ P + Q12.T)
+    return _normalised_surface(B, np.hstack([K, np.eye(B.shape[1])]) @ T), P
+
+
+def _normalised_surface(B: np.ndarray, surface: np.ndarray) -> np.ndarray:
+    """The surface [F I] T scaled to c_n = 1 (m = 1, Remark 3) or CB = I (m > 1)."""
+    m = B.shape[1]
     if m == 1:
         if abs(surface[0, -1]) < 1e-12 * np.abs(surface).max():
             raise np.linalg.LinAlgError("the designed surface has c_n = 0, so Remark 3's normalisation c_n = 1 "
@@ -268,11 +318,19 @@ def load_design(path: Path) -> Design:
         raise _fail(path, "[plant] A, B", f"(A, B) is not controllable (PBH test: smallest relative singular value "
                     f"{margin:.2e})")
     sliding = raw.sliding
-    if (sliding.poles is None) == (sliding.C is None):
-        raise _fail(path, "[sliding]", "give exactly one of 'poles' and 'C'")
-    requested = None
+    if sliding.Q is not None and sliding.method != "lq":
+        raise _fail(path, "[sliding] Q", "is the weight of method = 'lq'; give method = 'lq' or leave Q out")
+    if [sliding.poles is not None, sliding.C is not None, sliding.method is not None].count(True) != 1:
+        raise _fail(path, "[sliding]", "give exactly one of 'poles', 'C' and method = 'lq'")
+    requested, Q, method = None, None, "C" if sliding.C is not None else "poles"
     if sliding.C is not None:
         C = _matrix(path, "[sliding] C", sliding.C, (m, n))
+    elif sliding.method == "lq":
+        Q, method = _weight(path, sliding.Q, n), "lq"
+        try:
+            C, _ = design_lq_switching_matrix(A, B, Q)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise _fail(path, "[sliding] Q", f"quadratic minimization failed: {exc}") from None
     else:
         requested = _poles(path, sliding.poles, n - m)
         try:
@@ -282,7 +340,7 @@ def load_design(path: Path) -> Design:
     CB = C @ B
     rcond = 1.0 / (np.linalg.norm(CB, 1) * np.linalg.norm(np.linalg.pinv(CB), 1)) if np.any(CB) else 0.0
     if not rcond >= RCOND_MIN:
-        raise _fail(path, "[sliding] C" if requested is None else "[sliding] poles",
+        raise _fail(path, {"C": "[sliding] C", "poles": "[sliding] poles", "lq": "[sliding] Q"}[method],
                     f"C B is singular or ill-conditioned (reciprocal condition number {rcond:.2e} < {RCOND_MIN:g}): "
                     "(9) K_E = (CB)^-1 C A does not exist")
     K_E = np.linalg.solve(CB, C @ A)  # (9)
@@ -301,6 +359,9 @@ def load_design(path: Path) -> Design:
             raise _fail(path, f"[fuzzy] {key}", f"missing: law '{raw.fuzzy.law}' uses {', '.join(used)}")
         values = given if given is not None else [default] * m
         fuzzy[key] = _vector(path, f"[fuzzy] {key}", values, m, positive=key.startswith("sigma"))
+    reaching, T_s = reaching_parameters(path, raw.switching, m)
+    if raw.switching.law == "discrete":
+        check_discrete(path, A, B, C, T_s)
     design = Design(path=path, name=raw.design.name, description=raw.design.description, source=raw.design.source,
                     A=A, B=B, C=C, K_E=K_E, requested_poles=requested, delta=delta, epsilon=float(bounds.epsilon),
                     upsilon=upsilon, switching_law=raw.switching.law, phi_bl=phi_bl, fuzzy_law=raw.fuzzy.law,
@@ -308,9 +369,10 @@ def load_design(path: Path) -> Design:
                     state_names=_names(path, "[plant] states", raw.plant.states, n, "x"),
                     state_units=_units(path, "[plant] state_units", raw.plant.state_units, n),
                     input_names=_names(path, "[plant] inputs", raw.plant.inputs, m, "u"),
-                    input_units=_units(path, "[plant] input_units", raw.plant.input_units, m))
+                    input_units=_units(path, "[plant] input_units", raw.plant.input_units, m),
+                    reaching=reaching, T_s=T_s, sliding_method=method, Q=Q)
     unstable = [p for p in design.sliding_poles() if not p.real < 0]
-    if requested is None and unstable:
+    if method == "C" and unstable:
         raise _fail(path, "[sliding] C", f"the sliding motion has eigenvalue {unstable[0]:.6g}, not in the open left "
                     "half plane")
     return design
