@@ -68,6 +68,7 @@ FUZZ_RUNS = {
     "excavator_plant": 26_000,        # (5 302 /s)
     "fuzz_two_input": 75_000,         # (15 099 /s)
     "fuzz_two_input_plant": 17_000,   # (3 350 /s)
+    "fuzz_laws": 75_000,              # (test_design_robustness.py: the reaching laws' controller)
     "linked_axis_sensors": 68_000,    # (13 587 /s; test_sensors_robustness.py, then replayed under valgrind)
     "fmi3_fsmc": 84_000,              # (16 766 /s)
     "fmi3_hydraulic_axis": 70_000,    # (14 118 /s)

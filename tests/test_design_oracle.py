@@ -267,11 +267,11 @@ def test_matching_bounds_excavator():
 
 # ============================================================================================ design files
 def test_schema_is_the_issue_schema():
-    """The tables and keys the oracle accepts are exactly issue 11's."""
+    """The tables and keys the oracle accepts are exactly issue 11's, with issue 22's LQ surface and reaching laws."""
     assert {k: (sorted(r), sorted(o)) for k, (r, o) in SCHEMA.items()} == {
         "design": (["description", "name", "source"], []), "plant": (["A", "B"], []),
-        "sliding": ([], ["C", "poles"]), "bounds": (["delta", "epsilon", "upsilon"], []),
-        "switching": (["law", "phi_bl"], []),
+        "sliding": ([], ["C", "Q", "method", "poles"]), "bounds": (["delta", "epsilon", "upsilon"], []),
+        "switching": (["law", "phi_bl"], ["L", "T_s", "alpha", "eps", "eta", "k", "k1", "k2", "q"]),
         "fuzzy": (["law"], ["gamma_m", "sigma_ds", "sigma_phi", "sigma_s", "u_Fm"]), "limits": (["u_max"], [])}
 
 

@@ -1,7 +1,7 @@
 """The reaching laws of the design controller (switching_mode 2..6: constant, exponential and power rate,
 super-twisting, the discrete-time law) and the LQ sliding matrix, on FMUs built here from one design file
-(n = 4, m = 2, [sliding] method = "lq", every reaching-law key given, so that one FMU runs every law by its
-switching_mode start value, as a tool would switch it):
+(n = 4, m = 2, [sliding] method = "lq", law "super_twisting" and every reaching-law key given, so that one FMU
+runs every law by its switching_mode start value, as a tool would switch it):
 
 * sample by sample against the independent oracle (reference_data/design_oracle.py), FMI 2.0 and 3.0, with the
   tolerances of test_design_vs_oracle.py: at every sample the controller FMU's u equals the oracle's law at the
@@ -54,7 +54,7 @@ delta = [0.1, 0.1, 0.1, 0.1]
 epsilon = 0.1
 upsilon = [0.5, 0.5]
 [switching]
-law = "constant_rate"
+law = "super_twisting"
 phi_bl = [0.05, 0.02]
 eta = [2.0, 3.0]
 k = [5.0, 8.0]
@@ -322,3 +322,53 @@ def test_super_twisting_term_is_fmu_state(built: Path) -> None:
     for slave in (first, second, fresh):
         slave.terminate()
         slave.freeInstance()
+
+
+@pytest.mark.parametrize("starts, message", [
+    ({"q[2]": 600.0}, "q[2] T_s = 1.2: the discrete reaching law needs 0 < q_j T_s < 1"),
+    ({"eps[1]": 0.0}, "eps[1] = 0: the discrete reaching law needs eps_j > 0"),
+    ({"T_s": 1e3, "A[1,1]": 5.0}, "C Gamma (Gamma = int_0^T_s e^(A t) dt B, T_s = 1000) is singular"),
+])
+def test_discrete_law_checks_at_initialization(built: Path, starts: dict, message: str) -> None:
+    """switching_mode 6 with parameters the discrete law cannot use: fmi2ExitInitializationMode fails with the
+    reason logged under the function's name (an unstable A over T_s = 1000 s overflows e^(A T_s))."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    from fmu_helpers import _libc
+
+    fmu = built / "dist" / "laws_two_input.fmu"
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    logged: list[str] = []
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier="laws_two_input",
+                      instanceName="d")
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, text: logged.append(
+        text.decode()))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+    slave.instantiate(callbacks=callbacks, loggingOn=True)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setInteger([vr["switching_mode"]], [6])
+    slave.setReal([vr[name] for name in starts], list(starts.values()))
+    with pytest.raises(FMICallException):
+        slave.exitInitializationMode()
+    assert any(text.startswith("fmi2ExitInitializationMode: ") and message in text for text in logged), logged
+    slave.freeInstance()
+
+
+def test_accept_checks_the_super_twisting_law(built: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`accept --design`'s law check on this FMU (its design file's law is super-twisting): the oracle advances v
+    from s as the FMU does, so 300 samples x 4 fuzzy modes agree to the check's tolerance; with v left at 0 the
+    same check fails."""
+    from harness.design import accept
+
+    fmu, design = built / "dist" / "laws_two_input.fmu", load_design(built / "laws_two_input.toml")
+    result = accept.check_law(fmu, design)
+    assert result.passed, result.summary
+    monkeypatch.setattr(accept, "advance_twisting", lambda model, v, s, h: v)
+    assert not accept.check_law(fmu, design).passed

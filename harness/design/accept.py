@@ -94,16 +94,18 @@ def output_scales(design: Design, law, x: np.ndarray, x_ref: np.ndarray) -> np.n
 
 def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 2001) -> CheckResult:
     """The FMU's outputs against the oracle's law for identical inputs, every fuzzy mode: the largest difference of
-    any output relative to its own scale (output_scales)."""
+    any output relative to its own scale (output_scales). Steps of 1 ms (of T_s for the discrete reaching law); the
+    super-twisting term v is advanced by the oracle from s as the FMU advances it."""
     oracle, rng = _oracle(), np.random.default_rng(seed)
     n, m = design.n, design.m
+    h = design.T_s if design.switching_law == "discrete" else 1e-3
     worst = 0.0
     for mode in range(4):
         model = oracle_design(design, mode)
         fmu = Fmu(controller, f"law_{mode}")
         try:
             fmu.initialize({"fuzzy_mode": mode})
-            s_prev, names = None, [f"{name}[{j + 1}]" for name in OUTPUTS for j in range(m)]
+            s_prev, names, v = None, [f"{name}[{j + 1}]" for name in OUTPUTS for j in range(m)], np.zeros(m)
             for k in range(samples):
                 x, x_ref, dx_ref = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
                 if rng.random() < 0.3:  # near the surface, where sgn/sat and the fuzzy terms switch
@@ -112,17 +114,25 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
                                 **{f"x_ref[{i + 1}]": x_ref[i] for i in range(n)},
                                 **{f"dx_ref[{i + 1}]": dx_ref[i] for i in range(n)}})
                 got = fmu.get_values(names)
-                law = oracle.control(model, x, x_ref, dx_ref, s_prev)
+                law = oracle.control(model, x, x_ref, dx_ref, s_prev, v)
                 expected = np.concatenate([getattr(law, name) for name in OUTPUTS])
                 scale = output_scales(design, law, x, x_ref)
                 worst = max(worst, float((np.abs(np.asarray(got) - expected) / scale).max()))
-                fmu.call("doStep", k * 1e-3, 1e-3)
-                s_prev = law.s
+                fmu.call("doStep", k * h, h)
+                s_prev, v = law.s, advance_twisting(model, v, law.s, h)
         finally:
             fmu.close()
     return CheckResult(f"law vs oracle (design {design.name})", worst <= TOLERANCE,
                        f"max |output_FMU - output_oracle| / its scale = {worst:.2e} over {samples} samples x 4 "
                        f"fuzzy modes (tolerance {TOLERANCE:g})")
+
+
+def advance_twisting(model, v: np.ndarray, s: np.ndarray, h: float) -> np.ndarray:
+    """The super-twisting term after a step of h from s: v - h k2 sw(s) (the oracle's rule); v itself for any other
+    law."""
+    if model.switching != "super_twisting":
+        return v
+    return v - h * model.k2 * _oracle().reaching_direction(model, s)
 
 
 def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | None = None) -> tuple[float, float]:
@@ -149,8 +159,10 @@ def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | No
     Phi, Gamma, _ = oracle.discretise(A, np.eye(n), T)
     x_scale, u_scale = np.abs(x).max(axis=0) + 1e-300, np.abs(u).max() + 1e-300
     worst_law = worst_step = 0.0
+    v = np.zeros(m)
     for k in range(N):
-        law = oracle.control(model, x[k], ref[k], np.zeros(n), s[k - 1] if k > 0 else None)
+        law = oracle.control(model, x[k], ref[k], np.zeros(n), s[k - 1] if k > 0 else None, v)
+        v = advance_twisting(model, v, s[k], T)
         worst_law = max(worst_law, float(np.abs(law.u - u[k]).max() / u_scale))
         predicted = Phi @ x[k] + Gamma @ (scenario.B @ u[k] + w[k])
         worst_step = max(worst_step, float((np.abs(predicted - x[k + 1]) / x_scale).max()))
