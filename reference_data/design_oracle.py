@@ -53,6 +53,8 @@ SCHEMA: dict[str, tuple[set[str], set[str]]] = {
     "fuzzy": ({"law"}, {"u_Fm", "sigma_phi", "gamma_m", "sigma_s", "sigma_ds"}),
     "limits": ({"u_max"}, set()),
 }
+#: Optional tables: [tracking] (issue 22 item 2) and [uncertainty] (the physical model, not used here).
+OPTIONAL_SCHEMA: dict[str, tuple[set[str], set[str]]] = {"tracking": ({"mode"}, {"C_y", "model_poles"})}
 FUZZY_PARAMS: dict[str, tuple[str, ...]] = {
     "none": (),
     "tanh": ("u_Fm", "sigma_phi"),
@@ -294,6 +296,9 @@ class Design:
     q: np.ndarray | None = None
     eps: np.ndarray | None = None
     T_s: float = 0.001
+    tracking: str = "state"
+    C_y: np.ndarray | None = None
+    K_m: np.ndarray | None = None
     K_E: np.ndarray = field(init=False)
     CB: np.ndarray = field(init=False)
     CB_inv: np.ndarray = field(init=False)
@@ -381,6 +386,39 @@ def fuzzy_gamma(d: Design, s: np.ndarray, s_prev: np.ndarray | None) -> np.ndarr
         factor = np.where(prod > 0, 1.0 - small_ds, small_ds)  # (24): moving away / approaching the surface
         gamma = np.where(prod == 0, gamma, gamma * factor)     # (25) where s_j Delta s_j = 0
     return gamma
+
+
+def equilibrium_reference(d: Design, r: Sequence[float]) -> np.ndarray:
+    """Tracking mode 'output': x_ref with [A B; C_y 0] [x_ref; u_ref] = [0; r] (numpy's solve)."""
+    n, m = d.n, d.m
+    big = np.block([[d.A, d.B], [np.asarray(d.C_y, float), np.zeros((m, m))]])
+    return np.linalg.solve(big, np.concatenate([np.zeros(n), np.asarray(r, float)]))[:n]
+
+
+def reference_model(d: Design) -> tuple[np.ndarray, np.ndarray]:
+    """Tracking mode 'model': (A_m, B_m) = (A - B K_m, B N) with N = (C_y (-A_m)^-1 B)^-1, so that the DC gain
+    from r to C_y x_m is I."""
+    A_m = d.A - d.B @ np.asarray(d.K_m, float)
+    gain = np.asarray(d.C_y, float) @ np.linalg.solve(-A_m, d.B)
+    return A_m, d.B @ np.linalg.inv(gain)
+
+
+class ReferenceModel:
+    """Tracking mode 'model' over a run: x_m from 0, advanced exactly by its own discretisation (discretise) over
+    each step with r held; reference(r) gives (x_ref, dx_ref) = (x_m, A_m x_m + B_m r) at the current sample."""
+
+    def __init__(self, d: Design, h: float) -> None:
+        self.A_m, self.B_m = reference_model(d)
+        self.Phi, self.Gamma, _ = discretise(self.A_m, self.B_m, h)
+        self.x_m = np.zeros(d.n)
+
+    def reference(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x_ref, dx_ref) at this sample for reference r."""
+        return self.x_m.copy(), self.A_m @ self.x_m + self.B_m @ r
+
+    def advance(self, r: np.ndarray) -> None:
+        """x_m over one step with r held."""
+        self.x_m = self.Phi @ self.x_m + self.Gamma @ r
 
 
 def reaching_direction(d: Design, s: np.ndarray) -> np.ndarray:
@@ -651,8 +689,12 @@ def check_schema(doc: dict, where: str) -> None:
     """Exactly the tables and keys of SCHEMA (and the optional [uncertainty] table, the physical model behind the
     bounds, which the oracle does not use): missing or unknown keys raise DesignError naming file and key."""
     for table in doc:
-        if table not in SCHEMA and table != "uncertainty":
+        if table not in SCHEMA and table not in OPTIONAL_SCHEMA and table != "uncertainty":
             raise DesignError(f"{where}: unknown table [{table}]")
+    for table, (required, optional) in OPTIONAL_SCHEMA.items():
+        keys = set(doc.get(table, required))
+        for k in sorted(required - keys) + sorted(keys - required - optional):
+            raise DesignError(f"{where}: [{table}] missing or unknown key {k!r}")
     for table, (required, optional) in SCHEMA.items():
         if table not in doc:
             raise DesignError(f"{where}: missing table [{table}]")
@@ -706,7 +748,10 @@ def load_design(path: str | Path) -> Design:
                   fuzzy=fz["law"], u_Fm=get("u_Fm"), sigma_phi=get("sigma_phi"), gamma_m=get("gamma_m"),
                   sigma_s=get("sigma_s"), sigma_ds=get("sigma_ds"),
                   u_max=_vector(doc["limits"]["u_max"], m, f"{where}: [limits] u_max"),
-                  name=str(doc["design"]["name"]), poles=poles, T_s=float(sw.get("T_s", 0.001)), **reach)
+                  name=str(doc["design"]["name"]), poles=poles, T_s=float(sw.get("T_s", 0.001)), **reach,
+                  tracking=str(doc.get("tracking", {}).get("mode", "state")),
+                  C_y=_matrix(doc["tracking"]["C_y"], m, n, f"{where}: [tracking] C_y")
+                  if "C_y" in doc.get("tracking", {}) else None)
 
 
 def pole_errors(d: Design, poles: np.ndarray) -> tuple[np.ndarray, float]:

@@ -249,6 +249,17 @@ NEW_KEYS_BAD = [
     ('law = "robust"', 'law = "discrete"\nq = [0.0]\neps = [1.0]\nT_s = 0.01', "the discrete law needs 0 < q_j T_s < 1"),
     ('law = "robust"', 'law = "discrete"\nq = [10.0]\neps = [0.0]\nT_s = 0.01', "[switching] eps: entries must be > 0"),
     ('law = "robust"', 'law = "discrete"\nq = [10.0]\neps = [1.0]\nT_s = -0.01', "[switching] T_s: = -0.01: must be"),
+    ("[limits]", '[tracking]\nmode = "output"\n[limits]', "[tracking] C_y: missing: mode 'output' needs"),
+    ("[limits]", '[tracking]\nmode = "output"\nC_y = [[1.0, 0.0]]\n[limits]', "[tracking] C_y: must be an m x n = 1 x 3"),
+    ("[limits]", '[tracking]\nmode = "output"\nC_y = [[0.0, 1.0, 0.0]]\n[limits]', "[tracking] C_y: [A B; C_y 0] is singular"),
+    ("[limits]", '[tracking]\nmode = "model"\nC_y = [[1.0, 0.0, 0.0]]\n[limits]', "[tracking] model_poles: missing: mode 'model'"),
+    ("[limits]", '[tracking]\nmode = "model"\nC_y = [[1.0, 0.0, 0.0]]\nmodel_poles = [-1.0, -2.0]\n[limits]',
+     "[tracking] model_poles: gives 2 eigenvalues (a pair counts two), n = 3"),
+    ("[limits]", '[tracking]\nmode = "model"\nC_y = [[1.0, 0.0, 0.0]]\nmodel_poles = [-1.0, [0.5, 1.0]]\n[limits]',
+     "[tracking] model_poles: every pole must be in the open left half plane"),
+    ("[limits]", '[tracking]\nmode = "model"\nC_y = [[0.0, 1.0, 0.0]]\nmodel_poles = [-1.0, -2.0, -3.0]\n[limits]',
+     "[tracking] C_y: the reference model's DC gain C_y (-A_m)^-1 B is singular"),
+    ("[limits]", '[tracking]\nmode = "modal"\n[limits]', "[tracking] key 'mode'"),
 ]
 
 

@@ -69,6 +69,10 @@ u_Fm = [0.5, 0.5]
 sigma_phi = [0.2, 0.2]
 [limits]
 u_max = [100.0, 100.0]
+[tracking]
+mode = "state"
+C_y = [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+model_poles = [-3.0, -4.0, [-5.0, 2.0]]
 """
 #: law -> switching_mode (the FMU's encoding)
 MODES = {"constant_rate": 2, "exponential_rate": 3, "power_rate": 4, "super_twisting": 5, "discrete": 6}
@@ -372,3 +376,122 @@ def test_accept_checks_the_super_twisting_law(built: Path, monkeypatch: pytest.M
     assert result.passed, result.summary
     monkeypatch.setattr(accept, "advance_twisting", lambda model, v, s, h: v)
     assert not accept.check_law(fmu, design).passed
+
+
+# ------------------------------------------------------------------------------------------------ tracking modes
+R_STEP = np.array([0.1, -0.05])  # r from t = 0.1 s
+
+
+def run_tracking(built: Path, tmp_path: Path, tracking_mode: int, duration: float = 5.0, step: float = 0.002):
+    """The loop with the reference r[j] wired to the controller (the scenario's x_ref, dx_ref stay 0 and are not
+    used in tracking_mode 1, 2): the exponential-rate law with its boundary layer, nominal plant, x0 = 0."""
+    from harness.simulation.system import Input, Port
+
+    loaded = scenario(built, tmp_path, scenario_text(duration, step, [0.0] * 4))
+    system = design_system(loaded.design, step, step)
+    system = dataclasses.replace(system, inputs=system.inputs + tuple(
+        Input(f"r[{j + 1}]", Port("controller", f"r[{j + 1}]")) for j in range(2)))
+    times = loaded.times()
+    r = np.where(times[:, None] >= 0.1 - 1e-12, R_STEP[None, :], 0.0)
+    values = loaded.start_values()
+    values["controller"].update({"switching_mode": 3, "fuzzy_mode": 0, "tracking_mode": tracking_mode})
+    with Master.load(system, built / "dist") as master:
+        rec = master.run(times, {**loaded.signals(times), **{f"r[{j + 1}]": r[:, j] for j in range(2)}}, values)
+    assert rec.complete, rec.error
+    return loaded, rec, r
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("tracking_mode", [1, 2])
+def test_tracking_mode_agrees_with_the_oracle(built: Path, tmp_path: Path, fmi_env, tracking_mode: int,
+                                              version: int) -> None:
+    """tracking_mode 1 (x_ref the equilibrium of r for y = C_y x) and 2 (the reference model A_m = A - B K_m,
+    B_m = B N inside the FMU): sample by sample, the FMU's u is the oracle's law at the oracle's own x_ref, dx_ref
+    (its equilibrium solve; its own exact discretisation of the reference model, with the FMU's K_m, whose
+    eigenvalues the oracle checks: K_m is not unique for m = 2); the whole run stays with the oracle's to 1e-9;
+    and y = C_y x settles at r (the point of both modes)."""
+    use_fmi_version(version)
+    loaded, rec, r = run_tracking(built, tmp_path, tracking_mode)
+    design = loaded.design
+    model = oracle_model(built, "exponential_rate", tracking={1: "output", 2: "model"}[tracking_mode],
+                         K_m=design.K_m)
+    if tracking_mode == 2:
+        eig = np.sort_complex(np.linalg.eigvals(model.A - model.B @ model.K_m))
+        np.testing.assert_allclose(eig, np.sort_complex(design.model_poles), rtol=1e-9)
+    n, m, T = 4, 2, 0.002
+    N = len(loaded.times()) - 1
+    x_fmu, u_fmu = columns(rec, "x", n), columns(rec, "u", m)
+    u_scale = np.abs(u_fmu).max() + 1e-300
+
+    def references():
+        ref_model = oracle.ReferenceModel(model, T) if tracking_mode == 2 else None
+        for k in range(N):
+            if ref_model is None:
+                yield oracle.equilibrium_reference(model, r[k]), np.zeros(n)
+            else:
+                yield ref_model.reference(r[k])
+                ref_model.advance(r[k])
+
+    worst = 0.0
+    for k, (x_ref, dx_ref) in enumerate(references()):
+        out = oracle.control(model, x_fmu[k], x_ref, dx_ref, None)
+        worst = max(worst, float(np.abs(out.u - u_fmu[k]).max() / u_scale))
+    stream = references()
+    traj = oracle.simulate(model, np.zeros(n), T, N, reference=lambda t: next(stream))
+    worst_x = float((np.abs(x_fmu - traj.x) / (np.abs(x_fmu).max(axis=0) + 1e-300)).max())
+    y_end = model.C_y @ x_fmu[-1]
+    print(f"tracking_mode {tracking_mode} FMI {version}: law {worst:.2e}, whole run x {worst_x:.2e}, "
+          f"y(end) - r = {y_end - R_STEP}")
+    assert worst < 1e-9 and worst_x < 1e-9
+    np.testing.assert_allclose(y_end, R_STEP, atol=1e-3 * np.abs(R_STEP).max())
+
+
+def test_reference_model_is_fmu_state(built: Path) -> None:
+    """x_m (tracking_mode 2) is FMU state: a restored or deserialized state continues bit for bit; the cached
+    Phi_m, Gamma_m are recomputed when the step size changes (a run with steps of 1 ms then 2 ms equals the oracle's
+    reference model over the same steps)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = built / "dist" / "laws_two_input.fmu"
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = extract(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="laws_two_input", instanceName="m")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setInteger([vr["tracking_mode"], vr["switching_mode"], vr["fuzzy_mode"]], [2, 3, 0])
+    slave.exitInitializationMode()
+    slave.setReal([vr["r[1]"], vr["r[2]"]], list(R_STEP))
+    model = oracle_model(built, "exponential_rate", tracking="model", K_m=load_design(built / "laws_two_input.toml").K_m)
+    t, outputs = 0.0, []
+    for h in [0.001] * 5 + [0.002] * 5:
+        ref_model = oracle.ReferenceModel(model, h)
+        ref_model.x_m = np.zeros(4) if not outputs else outputs[-1][1]
+        got = np.array(slave.getReal([vr[f"s[{j + 1}]"] for j in range(2)]))
+        x_ref, dx_ref = ref_model.reference(R_STEP)
+        np.testing.assert_allclose(got, oracle.control(model, np.zeros(4), x_ref, dx_ref).s, rtol=1e-12,
+                                   atol=1e-15)
+        ref_model.advance(R_STEP)
+        outputs.append((got, ref_model.x_m))
+        slave.doStep(t, h)
+        t += h
+    state = slave.getFMUstate()
+    blob = slave.serializeFMUstate(state)
+
+    def more() -> list[float]:
+        out, now = [], t
+        for _ in range(5):
+            out += slave.getReal([vr["s[1]"], vr["s[2]"]])
+            slave.doStep(now, 0.002)
+            now += 0.002
+        return out
+
+    reference = more()
+    slave.setFMUstate(state)
+    assert more() == reference
+    slave.setFMUstate(slave.deSerializeFMUstate(blob))
+    assert more() == reference
+    slave.terminate()
+    slave.freeInstance()

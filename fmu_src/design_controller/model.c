@@ -15,6 +15,9 @@
  *   6 discrete-time (Gao, Wang, Homaifa 1995), with Phi = e^(A T_s), Gamma = int_0^T_s e^(A t) dt B:
  *     u = (C Gamma)^-1 (C x_ref,k+1 - C Phi x_k + s_k)  [u_eq: s_k+1 = s_k]
  *       + (C Gamma)^-1 (-q T_s s_k - eps T_s sw(s_k)) [u_sw],  x_ref,k+1 = x_ref,k + T_s dx_ref,k
+ *
+ * tracking_mode picks x_ref, dx_ref: 0 the inputs; 1 the equilibrium of r for y = C_y x; 2 the reference model
+ * x_m' = A_m x_m + B_m r (FMU state, advanced exactly at each doStep) (tracking_reference, docs/designs.md).
  */
 #include <math.h>
 #include <stdio.h>
@@ -121,28 +124,126 @@ static void discrete_model(ModelData *data) {
         }
 }
 
+/* The reference the law tracks, by tracking_mode: 0 the inputs x_ref, dx_ref; 1 the equilibrium x_ref = M_x r of
+ * [A B; C_y 0] [x_ref; u_ref] = [0; r], dx_ref = 0; 2 the reference model's x_m, dx_ref = A_m x_m + B_m r. */
+static void tracking_reference(const ModelData *data, double x_ref[N], double dx_ref[N]) {
+    const int mode = data->integer[I_tracking_mode];
+    int i, j, k;
+    for (i = 0; i < N; i++) {
+        if (mode == 0) {
+            x_ref[i] = REAL(x_ref)[i];
+            dx_ref[i] = REAL(dx_ref)[i];
+        } else if (mode == 1) {
+            x_ref[i] = dx_ref[i] = 0.0;
+            for (j = 0; j < M; j++) x_ref[i] += INTERNAL(M_x)[i * M + j] * REAL(r)[j];
+        } else {
+            x_ref[i] = INTERNAL(x_m)[i];
+            dx_ref[i] = 0.0;
+            for (k = 0; k < N; k++) dx_ref[i] += INTERNAL(A_m)[i * N + k] * INTERNAL(x_m)[k];
+            for (j = 0; j < M; j++) dx_ref[i] += INTERNAL(B_m)[i * M + j] * REAL(r)[j];
+        }
+    }
+}
+
+/* tracking_mode 1: M_x from the inverse of [A B; C_y 0]; 2: A_m = A - B K_m, B_m = B N with N = (C_y (-A_m)^-1 B)^-1
+ * (unit DC gain from r to C_y x_m). rcond_tracking: the reciprocal condition number of the matrix inverted. */
+static void tracking_model(ModelData *data) {
+    const int mode = data->integer[I_tracking_mode], w = N + M;
+    double big[(N + M) * (N + M)], inv[(N + M) * (N + M)], g[M * M], n_gain[M * M];
+    int i, j, k;
+    *INTERNAL(rcond_tracking) = 1.0;
+    if (mode == 1) {
+        for (k = 0; k < w * w; k++) big[k] = 0.0;
+        for (i = 0; i < N; i++) {
+            for (k = 0; k < N; k++) big[i * w + k] = REAL(A)[i * N + k];
+            for (j = 0; j < M; j++) big[i * w + N + j] = REAL(B)[i * M + j];
+        }
+        for (j = 0; j < M; j++)
+            for (k = 0; k < N; k++) big[(N + j) * w + k] = REAL(C_y)[j * N + k];
+        *INTERNAL(rcond_tracking) = linalg_inverse(w, big, inv);
+        for (i = 0; i < N; i++)
+            for (j = 0; j < M; j++) INTERNAL(M_x)[i * M + j] = inv[i * w + N + j];
+    } else if (mode == 2) {
+        for (i = 0; i < N; i++)
+            for (k = 0; k < N; k++) {
+                big[i * N + k] = REAL(A)[i * N + k];
+                for (j = 0; j < M; j++) big[i * N + k] -= REAL(B)[i * M + j] * REAL(K_m)[j * N + k];
+                INTERNAL(A_m)[i * N + k] = big[i * N + k];
+            }
+        *INTERNAL(rcond_tracking) = linalg_inverse(N, big, inv); /* A_m^-1 */
+        for (j = 0; j < M; j++)
+            for (k = 0; k < M; k++) {
+                g[j * M + k] = 0.0; /* C_y (-A_m)^-1 B */
+                for (i = 0; i < N; i++) {
+                    double col = 0.0;
+                    int l;
+                    for (l = 0; l < N; l++) col -= inv[i * N + l] * REAL(B)[l * M + k];
+                    g[j * M + k] += REAL(C_y)[j * N + i] * col;
+                }
+            }
+        *INTERNAL(rcond_tracking) = fmin(*INTERNAL(rcond_tracking), linalg_inverse(M, g, n_gain));
+        for (i = 0; i < N; i++)
+            for (j = 0; j < M; j++) {
+                INTERNAL(B_m)[i * M + j] = 0.0;
+                for (k = 0; k < M; k++) INTERNAL(B_m)[i * M + j] += REAL(B)[i * M + k] * n_gain[k * M + j];
+            }
+    }
+    if (!(*INTERNAL(rcond_tracking) >= RCOND_MIN)) {
+        *INTERNAL(rcond_tracking) = 0.0;
+        for (k = 0; k < N * M; k++) INTERNAL(M_x)[k] = INTERNAL(B_m)[k] = 0.0;
+    }
+}
+
+/* tracking_mode 2: x_m <- Phi_m x_m + Gamma_m r over the step h, exact for r held (Phi_m, Gamma_m cached per h). */
+static int advance_reference_model(ModelData *data, double h) {
+    const int w = N + M;
+    double aug[(N + M) * (N + M)], ex[(N + M) * (N + M)], next[N];
+    int i, j, k;
+    if (h != *INTERNAL(h_m)) {
+        for (k = 0; k < w * w; k++) aug[k] = 0.0;
+        for (i = 0; i < N; i++) {
+            for (k = 0; k < N; k++) aug[i * w + k] = INTERNAL(A_m)[i * N + k] * h;
+            for (j = 0; j < M; j++) aug[i * w + N + j] = INTERNAL(B_m)[i * M + j] * h;
+        }
+        if (linalg_expm(w, aug, ex)) return 1;
+        for (i = 0; i < N; i++) {
+            for (k = 0; k < N; k++) INTERNAL(Phi_m)[i * N + k] = ex[i * w + k];
+            for (j = 0; j < M; j++) INTERNAL(Gamma_m)[i * M + j] = ex[i * w + N + j];
+        }
+        *INTERNAL(h_m) = h;
+    }
+    for (i = 0; i < N; i++) {
+        next[i] = 0.0;
+        for (k = 0; k < N; k++) next[i] += INTERNAL(Phi_m)[i * N + k] * INTERNAL(x_m)[k];
+        for (j = 0; j < M; j++) next[i] += INTERNAL(Gamma_m)[i * M + j] * REAL(r)[j];
+    }
+    for (i = 0; i < N; i++) INTERNAL(x_m)[i] = next[i];
+    return 0;
+}
+
 /* (4) s = C e */
-static void sliding_function(const ModelData *data, double s[M]) {
+static void sliding_function(const ModelData *data, const double x_ref[N], double s[M]) {
     int i, j;
     for (j = 0; j < M; j++) {
         s[j] = 0.0;
-        for (i = 0; i < N; i++) s[j] += REAL(C)[j * N + i] * (REAL(x)[i] - REAL(x_ref)[i]);
+        for (i = 0; i < N; i++) s[j] += REAL(C)[j * N + i] * (REAL(x)[i] - x_ref[i]);
     }
 }
 
 void model_calculate_outputs(ModelData *data) {
     const double epsilon = *REAL(epsilon);
     const double *k_e = REAL(K_E), *cb = INTERNAL(CB), *cb_inv_c = INTERNAL(CB_inv_C);
-    double e[N], tracking[N], s[M], law_eq[M] = {0.0}, law_sw[M] = {0.0};
+    double e[N], tracking[N], s[M], law_eq[M] = {0.0}, law_sw[M] = {0.0}, x_ref[N], dx_ref[N];
     const int mode = data->integer[I_switching_mode];
     int i, j, k;
+    tracking_reference(data, x_ref, dx_ref);
     for (i = 0; i < N; i++) {
-        e[i] = REAL(x)[i] - REAL(x_ref)[i];
-        tracking[i] = REAL(dx_ref)[i]; /* dx_ref - A x_ref */
-        for (k = 0; k < N; k++) tracking[i] -= REAL(A)[i * N + k] * REAL(x_ref)[k];
+        e[i] = REAL(x)[i] - x_ref[i];
+        tracking[i] = dx_ref[i]; /* dx_ref - A x_ref */
+        for (k = 0; k < N; k++) tracking[i] -= REAL(A)[i * N + k] * x_ref[k];
     }
-    sliding_function(data, s);
-    if (mode >= 2) reaching_law(data, REAL(x), REAL(x_ref), REAL(dx_ref), s, law_eq, law_sw);
+    sliding_function(data, x_ref, s);
+    if (mode >= 2) reaching_law(data, REAL(x), x_ref, dx_ref, s, law_eq, law_sw);
     for (j = 0; j < M; j++) {
         double phi = 0.0, u_eq = 0.0, gain = REAL(upsilon)[j], u_fuzzy = 0.0, direction, u_sw;
         for (k = 0; k < M; k++) phi += cb[k * M + j] * s[k]; /* (15) phi_j = s^T C b_j */
@@ -184,6 +285,7 @@ void model_initialize(ModelData *data) {
         }
     *INTERNAL(rcond_CB) = linalg_inverse(M, cb, cb_inv);
     if (data->integer[I_switching_mode] == 6) discrete_model(data);
+    tracking_model(data);
     if (!(*INTERNAL(rcond_CB) >= RCOND_MIN)) {
         for (k = 0; k < M * N; k++) cb_inv_c[k] = k_e[k] = 0.0;
         for (k = 0; k < M * M; k++) cb_inv[k] = 0.0;
@@ -205,6 +307,12 @@ void model_initialize(ModelData *data) {
 static int validate_reaching_law(const ModelData *data, char msg[MODEL_MSG_LEN]) {
     const double T = *REAL(T_s);
     int j;
+    if (data->integer[I_tracking_mode] != 0 && !(*INTERNAL(rcond_tracking) >= RCOND_MIN)) {
+        snprintf(msg, MODEL_MSG_LEN, data->integer[I_tracking_mode] == 1 ?
+                 "tracking_mode 1: [A B; C_y 0] is singular (no equilibrium x_ref for a reference r); check A, B, C_y" :
+                 "tracking_mode 2: A_m = A - B K_m or its DC gain C_y (-A_m)^-1 B is singular; check K_m, C_y");
+        return 1;
+    }
     if (data->integer[I_switching_mode] != 6) return 0;
     if (!(*INTERNAL(rcond_CGamma) >= RCOND_MIN)) {
         snprintf(msg, MODEL_MSG_LEN, "C Gamma (Gamma = int_0^T_s e^(A t) dt B, T_s = %g) is singular, ill-conditioned "
@@ -236,7 +344,7 @@ int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
 }
 
 int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) {
-    double s[M];
+    double s[M], x_ref[N], dx_ref[N];
     const int mode = data->integer[I_switching_mode];
     int j;
     (void)t;
@@ -245,10 +353,15 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
                  "discrete reaching law (switching_mode 6)", h, *REAL(T_s));
         return 1;
     }
-    sliding_function(data, s); /* latch s for Delta s in (24) at the next sample */
+    tracking_reference(data, x_ref, dx_ref);
+    sliding_function(data, x_ref, s); /* latch s for Delta s in (24) at the next sample */
     for (j = 0; j < M; j++) INTERNAL(s_prev)[j] = s[j];
     if (mode == 5) /* super-twisting: v_j <- v_j - h k2_j sw(s_j), explicit Euler over the step just taken */
         for (j = 0; j < M; j++) INTERNAL(v_st)[j] -= h * REAL(k2)[j] * reaching_direction(data, j, s[j]);
+    if (data->integer[I_tracking_mode] == 2 && advance_reference_model(data, h)) {
+        snprintf(msg, MODEL_MSG_LEN, "the reference model's matrix exponential over h = %g failed", h);
+        return 1;
+    }
     *INTERNAL(has_prev) = 1.0;
     return 0;
 }

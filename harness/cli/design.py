@@ -79,7 +79,7 @@ def _overrides(items: list[str], controller: str) -> dict[str, float | int]:
         name = name.strip()
         if name == "fuzzy_mode" and controller == "smc" and value != 0:
             raise InputError(f"--set {item!r} contradicts --controller smc (fuzzy_mode 0)")
-        out[name] = int(value) if name in ("fuzzy_mode", "switching_mode") else value
+        out[name] = int(value) if name in ("fuzzy_mode", "switching_mode", "tracking_mode") else value
     return out
 
 

@@ -108,6 +108,19 @@ class Limits(Strict):
     u_max: list[float] = Field(description="m saturation levels u_max,j > 0")
 
 
+class Tracking(Strict):
+    """What the controller tracks (optional; default mode 'state')."""
+
+    mode: Literal["state", "output", "model"] = Field(
+        description="'state': x_ref, dx_ref are the FMU's inputs; 'output': the FMU takes r (m values) for y = C_y x "
+        "and tracks the equilibrium x_ref of [A B; C_y 0] [x_ref; u_ref] = [0; r], dx_ref = 0; 'model': a reference "
+        "model x_m' = A_m x_m + B_m r inside the FMU, A_m = A - B K_m (K_m placing model_poles), B_m = B N (unit DC "
+        "gain from r to C_y x_m), x_ref = x_m, dx_ref = A_m x_m + B_m r")
+    C_y: Matrix | None = Field(default=None, description="m x n output matrix of y = C_y x ('output', 'model')")
+    model_poles: list[float | list[float]] | None = Field(
+        default=None, description="n eigenvalues of A_m ('model'); a complex pair as [re, im]")
+
+
 class Uncertainty(Strict):
     """Optional: a physical model A(p), B(p) with parameter ranges, from which the design tool checks the matching
     conditions (3) at the vertices of the parameter box and derives delta and epsilon."""
@@ -137,4 +150,5 @@ class DesignFile(Strict):
     switching: Switching
     fuzzy: Fuzzy
     limits: Limits
+    tracking: Tracking | None = None
     uncertainty: Uncertainty | None = None

@@ -78,6 +78,10 @@ def summary(design: Design, at: np.ndarray | None = None) -> str:
         lines += ["", f"switching gain {law}", f"  at e = x - x_ref = {e.tolist()}: {gain.tolist()}"]
     else:
         lines += ["", *reaching_law_text(design)]
+    if design.tracking_mode != "state":
+        lines += ["", f"tracking mode '{design.tracking_mode}': r for y = C_y x, C_y = {design.C_y.tolist()}"]
+        if design.tracking_mode == "model":
+            lines.append(f"  reference model A_m = A - B K_m, eigenvalues {np.sort_complex(design.model_poles).tolist()}")
     lines += ["", f"bounds (3): delta = {design.delta.tolist()}, epsilon = {design.epsilon:g}, "
               f"upsilon = {design.upsilon.tolist()}"]
     table = design.raw.uncertainty

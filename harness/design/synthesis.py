@@ -23,6 +23,7 @@ from harness.errors import InputError
 from harness.inputs.schema import load_toml
 from harness.design.reaching import SWITCHING_LAWS, check_discrete, reaching_parameters  # noqa: F401 (re-export)
 from harness.design.schema import DesignFile
+from harness.design.tracking import TRACKING_MODES, tracking_parameters
 
 #: The smallest reciprocal condition number of CB accepted (the controller FMU uses the same limit).
 RCOND_MIN = 1e-12
@@ -65,6 +66,10 @@ class Design:
     T_s: float = 0.001  # the discrete reaching law's controller period
     sliding_method: str = "poles"  # how C came: "poles", "C" (given) or "lq" (quadratic minimization)
     Q: np.ndarray | None = None  # the n x n weight of method "lq"
+    tracking_mode: str = "state"  # [tracking] mode: "state", "output" or "model"
+    C_y: np.ndarray | None = None  # m x n output matrix of the tracking modes (zero if not given)
+    K_m: np.ndarray | None = None  # m x n reference-model gain (mode "model"; else zero)
+    model_poles: np.ndarray | None = None  # the n eigenvalues of A_m (mode "model")
 
     @property
     def n(self) -> int:
@@ -109,6 +114,10 @@ class Design:
         values.update({k: v.tolist() for k, v in self.fuzzy.items()})
         values.update({k: v.tolist() for k, v in self.reaching.items()})
         values["T_s"] = self.T_s
+        zero = np.zeros((self.m, self.n))
+        values.update({"tracking_mode": TRACKING_MODES[self.tracking_mode],
+                       "C_y": (zero if self.C_y is None else self.C_y).tolist(),
+                       "K_m": (zero if self.K_m is None else self.K_m).tolist()})
         return values
 
     def plant_parameters(self) -> dict[str, object]:
@@ -362,6 +371,7 @@ def load_design(path: Path) -> Design:
     reaching, T_s = reaching_parameters(path, raw.switching, m)
     if raw.switching.law == "discrete":
         check_discrete(path, A, B, C, T_s)
+    tracking = tracking_parameters(path, raw.tracking, A, B, _place)
     design = Design(path=path, name=raw.design.name, description=raw.design.description, source=raw.design.source,
                     A=A, B=B, C=C, K_E=K_E, requested_poles=requested, delta=delta, epsilon=float(bounds.epsilon),
                     upsilon=upsilon, switching_law=raw.switching.law, phi_bl=phi_bl, fuzzy_law=raw.fuzzy.law,
@@ -370,7 +380,8 @@ def load_design(path: Path) -> Design:
                     state_units=_units(path, "[plant] state_units", raw.plant.state_units, n),
                     input_names=_names(path, "[plant] inputs", raw.plant.inputs, m, "u"),
                     input_units=_units(path, "[plant] input_units", raw.plant.input_units, m),
-                    reaching=reaching, T_s=T_s, sliding_method=method, Q=Q)
+                    reaching=reaching, T_s=T_s, sliding_method=method, Q=Q, tracking_mode=tracking[0],
+                    C_y=tracking[1], K_m=tracking[2], model_poles=tracking[3])
     unstable = [p for p in design.sliding_poles() if not p.real < 0]
     if method == "C" and unstable:
         raise _fail(path, "[sliding] C", f"the sliding motion has eigenvalue {unstable[0]:.6g}, not in the open left "
