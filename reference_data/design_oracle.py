@@ -14,8 +14,13 @@ Contents
                 C = B2^-1 [M I] T, so CB = I (when n - m <= m and A12 has full row rank, M = A12^+ (A11 - L) with L
                 real block-diagonal holding the poles: minimum-norm and diagonalisable). Either way
                 K_E = (CB)^-1 C A (9) and C (A - B K_E) = 0.
-    law         control(design, x, x_ref, dx_ref, s_prev) -> ControlOutput (u, u_eq, u_sw, u_fuzzy, s, phi), the law
-                of (4), (9), (14)/(16), (15), (21)+(24)/(25) or (27), (28) in error coordinates e = x - x_ref.
+                lq_surface(A, B, Q): C by quadratic minimization (issue 22), the reduced LQ problem with cross term
+                solved from the Hamiltonian's stable eigenvectors (care_cross), not by scipy's Riccati solver.
+    law         control(design, x, x_ref, dx_ref, s_prev, v) -> ControlOutput (u, u_eq, u_sw, u_fuzzy, s, phi), the
+                law of (4), (9), (14)/(16), (15), (21)+(24)/(25) or (27), (28) in error coordinates e = x - x_ref;
+                or a reaching law (reaching_control: constant, exponential, power rate, super-twisting with its
+                term v, the discrete-time law with its own Phi, Gamma). Tracking modes: equilibrium_reference(r),
+                ReferenceModel (x_m integrated exactly by discretise).
     simulation  simulate(...): x' = (A + dA) x + (B + dB) u + w with u held over each sample period T and dA, dB, w
                 held over each sample, integrated exactly (matrix exponential of the augmented system) on q
                 sub-steps per sample; returns the state at every sub-step and the held u, s, phi of every sample.
