@@ -495,3 +495,47 @@ def test_reference_model_is_fmu_state(built: Path) -> None:
     assert more() == reference
     slave.terminate()
     slave.freeInstance()
+
+
+@pytest.mark.parametrize("law", list(MODES))
+def test_every_output_against_the_oracle_for_random_inputs(built: Path, law: str) -> None:
+    """Each reaching law with the tanh fuzzy term, 200 random samples of x, x_ref and dx_ref (a third near the
+    surface): every output of the FMU (u, u_eq, u_sw, u_fuzzy, s, phi) equals the oracle's to 1e-9 of its scale
+    (the dx_ref term of u_eq, and the discrete law's x_ref,k+1 = x_ref,k + T_s dx_ref,k, included), with steps of
+    T_s = 2 ms and the super-twisting v advanced by the oracle from s."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = built / "dist" / "laws_two_input.fmu"
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier="laws_two_input",
+                      instanceName="o")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setInteger([vr["switching_mode"], vr["fuzzy_mode"]], [MODES[law], 1])
+    slave.exitInitializationMode()
+    model = oracle_model(built, law, "tanh")
+    rng = np.random.default_rng(MODES[law])
+    names = ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi")
+    inputs = [vr[f"{name}[{i + 1}]"] for name in ("x", "x_ref", "dx_ref") for i in range(4)]
+    outputs = [vr[f"{name}[{j + 1}]"] for name in names for j in range(2)]
+    v, worst = np.zeros(2), 0.0
+    for k in range(200):
+        x, x_ref, dx_ref = rng.normal(size=4), rng.normal(size=4), rng.normal(size=4)
+        if rng.random() < 0.3:
+            x = x_ref + 1e-3 * rng.normal(size=4)
+        slave.setReal(inputs, [*x, *x_ref, *dx_ref])
+        got = np.array(slave.getReal(outputs)).reshape(6, 2)
+        out = oracle.control(model, x, x_ref, dx_ref, None, v)
+        for row, name in enumerate(names):
+            expected = getattr(out, name)
+            scale = max(float(np.abs(expected).max()), float(np.abs(out.u_eq).max()), 1e-300)
+            worst = max(worst, float(np.abs(got[row] - expected).max()) / scale)
+        slave.doStep(k * 0.002, 0.002)
+        v = v - 0.002 * model.k2 * oracle.reaching_direction(model, out.s) if law == "super_twisting" else v
+    slave.terminate()
+    slave.freeInstance()
+    print(f"{law}: worst relative difference {worst:.2e}")
+    assert worst < 1e-9
