@@ -58,6 +58,7 @@ COST = {
     "test_design_names.py": 15,
     "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
     "test_accept_scenario.py": 8,
+    "test_reaching_laws.py": 27,
 }
 
 
