@@ -3,10 +3,10 @@ for its FMUs' variables, the columns of a run's CSV and the labels of its figure
 
 Every signal of a design's loop is an array indexed by the states (i = 1..n) or by the inputs (j = 1..m):
 
-- by state: x, x_ref, x0 in the state's unit; dx_ref, dx and w (x' = A x + B u + w, (1)) in the state's unit per
-  second (RATE rule below);
-- by input: u, u_eq, u_sw, u_fuzzy in the input's unit; s = C e (4) and phi = (CB)^T s (15) unit-less: s_j sums
-  the errors of states of different units weighted by C, whose entries' units the design file does not state.
+- by state: x, x_ref, x0, x_op in the state's unit; dx_ref, dx and w (x' = A x + B u + w, (1)) in the state's unit
+  per second (RATE rule below);
+- by input: u, u_eq, u_sw, u_fuzzy, u_op in the input's unit; s = C e (4) and phi = (CB)^T s (15) unit-less: s_j
+  sums the errors of states of different units weighted by C, whose entries' units the design file does not state.
 
 Units per second: "" stays unit-less, a unit without '/' gets "/s" ("rad" -> "rad/s"), any other is bracketed
 ("rad/s" -> "(rad/s)/s").
@@ -20,9 +20,9 @@ from __future__ import annotations
 
 from harness.design.synthesis import Design
 
-STATE_SIGNALS = ("x", "x_ref", "dx_ref", "w", "x0", "dx")
+STATE_SIGNALS = ("x", "x_ref", "dx_ref", "w", "x0", "dx", "x_op")
 """The loop's signals indexed by the states i = 1..n."""
-INPUT_SIGNALS = ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi")
+INPUT_SIGNALS = ("u", "u_eq", "u_sw", "u_fuzzy", "s", "phi", "u_op")
 """The loop's signals indexed by the inputs j = 1..m."""
 RATES = frozenset({"dx_ref", "dx", "w"})
 """State-indexed signals in the state's unit per second."""
