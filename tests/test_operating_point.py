@@ -130,6 +130,12 @@ def test_the_design_carries_its_operating_point(pendulum: Path) -> None:
         finally:
             fmu.close()
     assert abs(about_origin - TAU_OP) > 0.3
+    fmu = Fmu(dist / "pendulum_op.fmu", "tracking")  # the tracking modes with an operating point: not yet supported
+    try:
+        with pytest.raises(InputError, match="tracking_mode 1 with a non-zero operating point"):
+            fmu.initialize({"tracking_mode": 1})
+    finally:
+        fmu.close()
 
 
 def test_closed_loop_about_the_operating_point_agrees_with_the_oracle(pendulum: Path) -> None:
@@ -213,9 +219,12 @@ def test_the_controller_holds_the_nonlinear_pendulum_at_its_operating_point(pend
     ("u = [20.0]", "[operating_point] u: u[1] = 20 is not inside +-u_max = +-20"),
     ("u = [-25.0]", "[operating_point] u: u[1] = -25 is not inside +-u_max"),
     ("y = [1.0]", "[operating_point] unknown key 'y'"),
+    ('[tracking]\nmode = "output"\nC_y = [[1.0, 0.0]]', "[operating_point]: not yet supported with [tracking] mode"),
 ])
 def test_bad_operating_point_is_one_line(tmp_path: Path, table: str, message: str) -> None:
     text = PENDULUM.split("[operating_point]")[0] + f"[operating_point]\n{table}\n"
+    if table.startswith("[tracking]"):  # a whole table after the pendulum's operating point
+        text = PENDULUM + table + "\n"
     path = tmp_path / "bad.toml"
     path.write_text(text, encoding="utf-8")
     with pytest.raises(InputError) as caught:
