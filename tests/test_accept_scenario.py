@@ -99,11 +99,11 @@ def test_design_scenario_with_a_sweep_over_a_and_b(tmp_path: Path, capsys) -> No
     scenario = tmp_path / "drive.toml"
     # measured: tracking error from 0.5 s on 0.0182 nominal, 0.0234 and 0.0231 at the A[2,3] -20 % vertices
     scenario.write_text(source + '\n[sweep]\nparameters = ["B[4,1]", "A[2,3]"]\nvariation = 0.2\n\n'
-                        "[accept]\ntracking_error_max = 0.02\ntracking_error_after = 0.5\nu_abs_max = {u1 = 50}\n")
+                        "[accept]\ntracking_error_max = 0.02\ntracking_error_after = 0.5\nu_abs_max = {m_e = 50}\n")
     junit = tmp_path / "accept.xml"
     assert main(["accept", "--scenario", str(scenario), "--junit", str(junit)]) == 1
     verdicts = cases(junit)
-    assert verdicts["tracking_error on the nominal plant"] is None and verdicts["u_abs[u1] on the vertices"] is None
+    assert verdicts["tracking_error on the nominal plant"] is None and verdicts["u_abs[m_e] on the vertices"] is None
     message = verdicts["tracking_error on the vertices"].get("message")
     assert "A[2,3]=3.94089 (-20%)" in message and "2 of 4 plants failed" in message
 
@@ -154,7 +154,7 @@ def test_bad_design_sweep(tmp_path: Path, capsys, sweep: str, expected: str) -> 
     source = (ROOT / "designs" / "scenarios" / "two_mass_drive_step.toml").read_text()
     source = source.replace('design = "two_mass_drive"', f'design = "{ROOT / "designs" / "two_mass_drive.toml"}"')
     scenario = tmp_path / "drive.toml"
-    scenario.write_text(source + "\n[sweep]\n" + sweep + "\n[accept]\nu_abs_max = {u1 = 50}\n")
+    scenario.write_text(source + "\n[sweep]\n" + sweep + "\n[accept]\nu_abs_max = {m_e = 50}\n")
     assert main(["accept", "--scenario", str(scenario)]) == 2
     err = capsys.readouterr().err
     assert expected in err and err.count("\n") == 1

@@ -117,12 +117,6 @@ def check_plant_fmu(scenario: Path, design: Any, fmu: str, states: list[str] | N
             if variable.type not in REAL_TYPES:
                 raise InputError(f"{where}: [plant] {key}: {name} of {label} is {variable.type}; the master "
                                  "connects Real (FMI 2.0) and Float64 (FMI 3.0) variables only")
-    for key, names, units in (("states", states, design.state_units), ("inputs", inputs, design.input_units)):
-        for name, unit in zip(names, units):
-            declared = declared_unit(variables[name])
-            if unit and declared and unit != declared:
-                raise InputError(f"{where}: [plant] {key}: {name} of {label} is in '{declared}', the design "
-                                 f"{design.path.name} declares '{unit}'")
     notes = []
     undeclared = []
     dependencies = dict(scalar_outputs(description))
@@ -136,6 +130,12 @@ def check_plant_fmu(scenario: Path, design: Any, fmu: str, states: list[str] | N
             raise InputError(f"{where}: [plant] states: {name} of {label} depends directly on the input "
                              f"{direct[0]} (its ModelStructure dependencies): a state has no direct feedthrough; "
                              "name the FMU's state outputs")
+    for key, names, units in (("states", states, design.state_units), ("inputs", inputs, design.input_units)):
+        for name, unit in zip(names, units):
+            declared = declared_unit(variables[name])
+            if unit and declared and unit != declared:
+                raise InputError(f"{where}: [plant] {key}: {name} of {label} is in '{declared}', the design "
+                                 f"{design.path.name} declares '{unit}'")
     if undeclared:
         notes.append(f"{label} declares no dependencies for {', '.join(undeclared)}: taken as states without "
                      "direct feedthrough, as [plant] states says they are")
