@@ -9,6 +9,13 @@ consecutive value references from its `vr` (or, with `vr` omitted, from the next
 of the C arrays; FMI 2.0 sees it flattened into scalars `name[i]` / `name[i,k]` (structured naming, 1-based,
 row-major). Its start (and min, max) is a scalar for every element or a nested list of the array's shape;
 `overrides["starts"]` replaces the start of any variable (how a design's matrices become defaults).
+
+Model Exchange (`interfaces = ["cs", "me"]` in [model]; default ["cs"]): a Real variable with
+`derivative_of = "x"` is the time derivative of the continuous state x (an output or a local, with a `nominal`);
+the states are the variables so named, in the order of their derivatives. A local (`causality = "local"`) with
+`event_indicator = true` is an event indicator (FMI 2.0 counts them, FMI 3.0 lists their value references). An
+output's or a derivative's `depends_on` may name states as well as inputs (the knowns of Continuous-Time Mode);
+the harness reads only the inputs among them for direct feedthrough.
 """
 from __future__ import annotations
 
@@ -20,7 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-CAUSALITIES = ("parameter", "calculatedParameter", "input", "output")
+CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
+INTERFACES = ("cs", "me")
 TYPES = ("Real", "Integer")
 VARIABILITIES = ("fixed", "tunable", "continuous", "discrete")
 GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
@@ -57,6 +65,9 @@ class Variable:
     depends_on: list[str] = field(default_factory=list)
     dims: tuple[int, ...] = ()
     starts: list[float] | None = None  # an array's start per element (row-major), when start is not one scalar
+    derivative_of: str | None = None  # Model Exchange: the state this variable is the time derivative of
+    nominal: float | None = None
+    event_indicator: bool = False
 
     @property
     def size(self) -> int:
@@ -79,7 +90,9 @@ class Variable:
             out.append(Variable(name=name, vr=self.vr + k, type=self.type, causality=self.causality,
                                 variability=self.variability, description=self.description, unit=self.unit,
                                 start=start, min=self.min, max=self.max, min_exclusive=self.min_exclusive,
-                                max_exclusive=self.max_exclusive, depends_on=self.depends_on))
+                                max_exclusive=self.max_exclusive, depends_on=self.depends_on,
+                                derivative_of=self.derivative_of, nominal=self.nominal,
+                                event_indicator=self.event_indicator))
         return out
 
 
@@ -122,6 +135,25 @@ class Model:
     variables: list[Variable]
     internals: list[Internal]
     sizes: dict[str, int] = field(default_factory=dict)
+    interfaces: tuple[str, ...] = ("cs",)
+
+    @property
+    def model_exchange(self) -> bool:
+        """True if the FMU provides Model Exchange beside Co-Simulation."""
+        return "me" in self.interfaces
+
+    def derivatives(self) -> list[Variable]:
+        """The state derivatives (scalars with derivative_of), in declaration order: the order of the states."""
+        return [v for v in self.scalars() if v.derivative_of is not None]
+
+    def states(self) -> list[Variable]:
+        """The continuous states, in the order of their derivatives."""
+        by_name = {v.name: v for v in self.scalars()}
+        return [by_name[d.derivative_of] for d in self.derivatives()]
+
+    def event_indicators(self) -> list[Variable]:
+        """The event indicators (locals with event_indicator = true), in declaration order."""
+        return [v for v in self.scalars() if v.event_indicator]
 
     def scalars(self) -> list[Variable]:
         """Every variable as FMI 2.0 scalars (arrays flattened), in declaration order."""
@@ -202,8 +234,8 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
         size = math.prod(dims) if dims else 1
         vr = int(entry.get("vr", next_vr))
         _require(vr >= 0 and not vrs & set(range(vr, vr + size)), path, where, f"duplicate or negative vr {vr}")
-        if causality in ("output", "calculatedParameter"):
-            _require("start" not in entry, path, where, "outputs and calculated parameters take no start value")
+        if causality in ("output", "calculatedParameter", "local"):
+            _require("start" not in entry, path, where, "outputs, locals and calculated parameters take no start value")
         else:
             _require("start" in entry, path, where, "parameters and inputs need a start value")
         if causality == "output":
@@ -220,8 +252,14 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
             variability=variability, description=entry["description"], unit=unit, start=start,
             min=entry.get("min"), max=entry.get("max"), min_exclusive=bool(entry.get("min_exclusive", False)),
             max_exclusive=bool(entry.get("max_exclusive", False)), depends_on=list(entry.get("depends_on", [])),
-            dims=dims, starts=starts,
+            dims=dims, starts=starts, derivative_of=entry.get("derivative_of"), nominal=entry.get("nominal"),
+            event_indicator=bool(entry.get("event_indicator", False)),
         )
+        _require(not (dims and (var.derivative_of or var.nominal is not None or var.event_indicator)), path, where,
+                 "an array variable cannot be a state derivative, have a nominal or be an event indicator")
+        _require(not var.event_indicator or causality == "local", path, where, "an event indicator must be a local")
+        _require(var.nominal is None or (isinstance(var.nominal, (int, float)) and var.nominal > 0), path, where,
+                 "nominal must be a number > 0")
         for element in var.elements():
             if element.start is not None:
                 what = f"{where} {element.name}"
@@ -235,10 +273,34 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
         next_vr = max(next_vr, vr + size)
         variables.append(var)
     _require(not start_overrides, path, "overrides", f"no variables named {sorted(start_overrides)}")
+    interfaces = tuple(meta.get("interfaces", ["cs"]))
+    _require("cs" in interfaces and set(interfaces) <= set(INTERFACES), path, "[model] interfaces",
+             f"{list(interfaces)} must contain 'cs' and only {INTERFACES}")
+    by_name = {v.name: v for v in variables}
+    states = set()
+    for var in variables:
+        if var.derivative_of is None:
+            continue
+        where = f"variable {var.name}"
+        state = by_name.get(var.derivative_of)
+        _require("me" in interfaces, path, where, "derivative_of needs interfaces = [\"cs\", \"me\"]")
+        _require(var.type == "Real" and var.causality in ("output", "local"), path, where,
+                 "a state derivative must be a Real output or local")
+        _require(state is not None and state.type == "Real" and state.causality in ("output", "local")
+                 and not state.dims, path, where, f"derivative_of '{var.derivative_of}' is not a scalar Real output"
+                 " or local")
+        _require(state.name not in states, path, where, f"'{state.name}' has two derivatives")
+        _require(state.nominal is not None, path, f"variable {state.name}", "a continuous state needs a nominal")
+        states.add(state.name)
+    _require("me" not in interfaces or states, path, "[model] interfaces", "Model Exchange needs a state "
+             "(a variable with derivative_of)")
+    _require(not any(v.event_indicator for v in variables) or "me" in interfaces, path, "[model] interfaces",
+             "event indicators need interfaces = [\"cs\", \"me\"]")
     inputs = {v.name for v in variables if v.causality == "input"}
     for var in variables:
         for dep in var.depends_on:
-            _require(dep in inputs, path, f"variable {var.name}", f"depends_on '{dep}' is not an input")
+            _require(dep in inputs or dep in states, path, f"variable {var.name}",
+                     f"depends_on '{dep}' is not an input or a continuous state")
     internals = []
     for e in raw.get("internal", []):
         where = f"internal {e.get('name', '?')}"
@@ -250,7 +312,7 @@ def load_model(path: Path, sizes: dict[str, int] | None = None, overrides: dict 
         description=overrides.get("description", meta["description"]), version=meta["version"],
         author=meta.get("author", ""), sources=list(meta["sources"]),
         default_experiment=dict(meta["default_experiment"]), units=units, variables=variables, internals=internals,
-        sizes=sizes,
+        sizes=sizes, interfaces=interfaces,
     )
 
 
@@ -264,6 +326,8 @@ def _value_attributes(var: Variable, starts: list[float | int | None]) -> list[s
     if var.start is not None:
         attrs.append(f'start="{" ".join(_fmt(v) for v in starts)}"')
     attrs += [f'{key}="{_fmt(value)}"' for key, value in (("min", var.min), ("max", var.max)) if value is not None]
+    if var.nominal is not None:
+        attrs.append(f'nominal="{_fmt(float(var.nominal))}"')
     return attrs
 
 
@@ -275,7 +339,8 @@ def render_model_description(model: Model, guid: str) -> str:
         f"  description={quoteattr(model.description)}",
         f'  author={quoteattr(model.author)} version={quoteattr(model.version)} generationTool="build_fmu.py"',
         f'  variableNamingConvention="{"structured" if any(v.dims for v in model.variables) else "flat"}"'
-        ' numberOfEventIndicators="0">',
+        f' numberOfEventIndicators="{len(model.event_indicators())}">',
+        *_model_exchange_fmi2(model),
         f'  <CoSimulation modelIdentifier="{model.identifier}" canHandleVariableCommunicationStepSize="true"',
         '    canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"',
         '    canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false">',
@@ -299,6 +364,8 @@ def render_model_description(model: Model, guid: str) -> str:
                  f"description={quoteattr(var.description)} causality=\"{var.causality}\" "
                  f"variability=\"{var.variability}\"")
         type_attrs = _value_attributes(var, [var.start])
+        if var.derivative_of is not None:
+            type_attrs.append(f'derivative="{index[var.derivative_of][0]}"')
         lines.append(f"    <!-- {i} --><ScalarVariable {attrs}>")
         lines.append(f"      <{var.type} {' '.join(type_attrs)}/>".replace(" />", "/>"))
         lines.append("    </ScalarVariable>")
@@ -307,12 +374,34 @@ def render_model_description(model: Model, guid: str) -> str:
     for var in outputs:
         deps = " ".join(str(i) for d in var.depends_on for i in index[d])
         lines += [f'      <Unknown index="{i}" dependencies="{deps}"/>' for i in index[var.name]]
-    lines += ["    </Outputs>", "    <InitialUnknowns>"]
-    initial = sorted(i for v in model.variables if v.causality in ("output", "calculatedParameter")
+    lines.append("    </Outputs>")
+    if model.model_exchange:
+        lines.append("    <Derivatives>")
+        for var in model.derivatives():
+            deps = " ".join(str(i) for d in var.depends_on for i in index[d])
+            lines.append(f'      <Unknown index="{index[var.name][0]}" dependencies="{deps}"/>')
+        lines.append("    </Derivatives>")
+    lines.append("    <InitialUnknowns>")
+    initial = sorted(i for v in model.variables
+                     if v.causality in ("output", "calculatedParameter") or v.derivative_of is not None
                      for i in index[v.name])
     lines += [f'      <Unknown index="{i}"/>' for i in initial]
     lines += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
+
+
+def _model_exchange_fmi2(model: Model) -> list[str]:
+    """The FMI 2.0 <ModelExchange> element of a model that provides it (none otherwise)."""
+    if not model.model_exchange:
+        return []
+    return [
+        f'  <ModelExchange modelIdentifier="{model.identifier}" completedIntegratorStepNotNeeded="true"',
+        '    canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">',
+        "    <SourceFiles>",
+        *[f'      <File name="{src}"/>' for src in source_files(model, 2)],
+        "    </SourceFiles>",
+        "  </ModelExchange>",
+    ]
 
 
 def source_files(model: Model, fmi_version: int) -> list[str]:
@@ -365,6 +454,10 @@ def render_model_description_fmi3(model: Model, guid: str) -> str:
         f"  description={quoteattr(model.description)}",
         f'  author={quoteattr(model.author)} version={quoteattr(model.version)} generationTool="build_fmu.py"',
         '  variableNamingConvention="flat">',
+        *([f'  <ModelExchange modelIdentifier="{model.identifier}" canGetAndSetFMUState="true"'
+           ' canSerializeFMUState="true"',
+           '    providesDirectionalDerivatives="false" providesAdjointDerivatives="false"'
+           ' needsCompletedIntegratorStep="false"/>'] if model.model_exchange else []),
         f'  <CoSimulation modelIdentifier="{model.identifier}" canHandleVariableCommunicationStepSize="true"',
         '    canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false"',
         '    providesAdjointDerivatives="false" providesPerElementDependencies="false" maxOutputDerivativeOrder="0"',
@@ -378,10 +471,13 @@ def render_model_description_fmi3(model: Model, guid: str) -> str:
         f'    <Float64 name="time" valueReference="{fmi3_time_vr(model)}" causality="independent"'
         f' variability="continuous" description="Simulation time"{time_unit}/>',
     ]
+    vr_of = {v.name: v.vr for v in model.variables}
     for var in model.variables:
         attrs = [f"name={quoteattr(var.name)}", f'valueReference="{var.vr}"',
                  f"description={quoteattr(var.description)}", f'causality="{var.causality}"',
                  f'variability="{var.variability}"', *_value_attributes(var, [e.start for e in var.elements()])]
+        if var.derivative_of is not None:
+            attrs.append(f'derivative="{vr_of[var.derivative_of]}"')
         tag = FMI3_TYPES[var.type]
         if var.dims:
             lines.append(f"    <{tag} {' '.join(attrs)}>")
@@ -390,12 +486,17 @@ def render_model_description_fmi3(model: Model, guid: str) -> str:
         else:
             lines.append(f"    <{tag} {' '.join(attrs)}/>")
     lines += ["  </ModelVariables>", "  <ModelStructure>"]
-    vr_of = {v.name: v.vr for v in model.variables}
     for var in (v for v in model.variables if v.causality == "output"):
         deps = " ".join(str(vr_of[d]) for d in var.depends_on)
         lines.append(f'    <Output valueReference="{var.vr}" dependencies="{deps}"/>')
-    for var in (v for v in model.variables if v.causality in ("output", "calculatedParameter")):
+    for var in model.derivatives():
+        deps = " ".join(str(vr_of[d]) for d in var.depends_on)
+        lines.append(f'    <ContinuousStateDerivative valueReference="{var.vr}" dependencies="{deps}"/>')
+    for var in (v for v in model.variables
+                if v.causality in ("output", "calculatedParameter") or v.derivative_of is not None):
         lines.append(f'    <InitialUnknown valueReference="{var.vr}"/>')
+    for var in model.event_indicators():
+        lines.append(f'    <EventIndicator valueReference="{var.vr}"/>')
     lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
 
@@ -407,7 +508,7 @@ def render_build_description(model: Model, fmi_version: int) -> str:
         *_xml_head(),
         '<fmiBuildDescription fmiVersion="3.0">',
         f'  <BuildConfiguration modelIdentifier="{model.identifier}"'
-        f' description="FMI {fmi_version}.0 Co-Simulation library: compile the C99 sources into one shared library'
+        f' description="FMI {fmi_version}.0 {"Co-Simulation and Model Exchange" if model.model_exchange else "Co-Simulation"} library: compile the C99 sources into one shared library'
         ' and link the C math library (libm) where it is separate">',
         '    <SourceFileSet language="C99">',
         *[f'      <SourceFile name="{src}"/>' for src in source_files(model, fmi_version)],
@@ -448,7 +549,7 @@ def render_c_header(model: Model, guid: str) -> str:
     scalars = model.scalars()
     max_vr = max(v.vr for v in scalars)
     causality = {"parameter": "CAUS_PARAMETER", "calculatedParameter": "CAUS_CALCULATED_PARAMETER",
-                 "input": "CAUS_INPUT", "output": "CAUS_OUTPUT"}
+                 "input": "CAUS_INPUT", "output": "CAUS_OUTPUT", "local": "CAUS_LOCAL"}
     real_base = {v.name: reals.index(v.elements()[0]) for v in model.variables if v.type == "Real"}
     int_base = {v.name: ints.index(v.elements()[0]) for v in model.variables if v.type == "Integer"}
     internal_base, offset = {}, 0
@@ -470,6 +571,9 @@ def render_c_header(model: Model, guid: str) -> str:
         f"#define N_VARIABLES {len(scalars)}u",
         f"#define MODEL_MAX_VR {max_vr}u",
         f"#define MODEL_TIME_VR {fmi3_time_vr(model)}u /* FMI 3.0 only: the independent variable */",
+        f"#define MODEL_HAS_ME {int(model.model_exchange)} /* Model Exchange beside Co-Simulation */",
+        f"#define N_CONTINUOUS_STATES {len(model.states())}u /* continuous states (Model Exchange) */",
+        f"#define N_EVENT_INDICATORS {len(model.event_indicators())}u",
         *[f"#define DIM_{name} {size} /* array size '{name}' */" for name, size in sorted(model.sizes.items())],
         "",
         "/* indices into ModelData.real (of the first element, for an array: element k is at R_<name> + k) */",
@@ -512,12 +616,25 @@ def render_c_header(model: Model, guid: str) -> str:
     out.append("/* entries of MODEL_VARIABLES one FMI 3.0 value reference addresses (0: not an FMI 3.0 reference) */")
     out.append("static const size_t MODEL_FMI3_COUNT[N_VARIABLES] = {"
                + ", ".join(f"{n}u" for n in fmi3_counts(model)) + "};")
-    outputs = [str(position[v.name]) for v in scalars if v.causality == "output" and v.type == "Real"]
+    outputs = [str(position[v.name]) for v in scalars if v.causality in ("output", "local") and v.type == "Real"]
     out.append(f"#define N_REAL_OUTPUTS {len(outputs)}u")
     out.append(f"static const int MODEL_REAL_OUTPUTS[{max(1, len(outputs))}] = {{{', '.join(outputs) or '0'}}};")
     starts = ", ".join(_c_double(s.start) for s in model.internals for _ in range(s.size)) or "0.0"
+    derivatives, states, indicators = model.derivatives(), model.states(), model.event_indicators()
+
+    def real_indices(variables: list[Variable]) -> str:
+        return ", ".join(f"{reals.index(v)}u" for v in variables) or "0u"
+
     out += [
         f"static const double MODEL_INTERNAL_START[{max(1, offset)}] = {{{starts}}};",
+        "/* Model Exchange: the continuous states, their derivatives and the event indicators (ModelData.real indices),"
+        " the states' nominals */",
+        f"static const size_t MODEL_STATE_INDEX[{max(1, len(states))}] = {{{real_indices(states)}}};",
+        f"static const size_t MODEL_DERIVATIVE_INDEX[{max(1, len(states))}] = {{{real_indices(derivatives)}}};",
+        f"static const size_t MODEL_EVENT_INDICATOR_INDEX[{max(1, len(indicators))}] = "
+        f"{{{real_indices(indicators)}}};",
+        f"static const double MODEL_STATE_NOMINAL[{max(1, len(states))}] = "
+        f"{{{', '.join(_c_double(v.nominal) for v in states) or '1.0'}}};",
         "#endif",
         "",
         "#endif",

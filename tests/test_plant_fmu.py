@@ -293,7 +293,11 @@ def test_end_stop_within_one_long_step() -> None:
 
 def test_model_structure() -> None:
     """x, v, p_L depend on no input (states); a depends on F_ext only (direct feedthrough of the load); x_spool on u
-    (the ideal valve's spool is u / valve_u_rated; with the valve stage it is a state)."""
+    (the ideal valve's spool is u / valve_u_rated; with the valve stage it is a state). The dependencies name the
+    continuous states of Model Exchange too (the knowns of Continuous-Time Mode): each state itself, and a on all
+    three."""
     md = model_description("hydraulic_axis")
-    deps = {o.variable.name: {d.name for d in o.dependencies} for o in md.outputs}
+    deps = {o.variable.name: {d.name for d in o.dependencies if d.causality == "input"} for o in md.outputs}
     assert deps == {"x": set(), "v": set(), "p_L": set(), "a": {"F_ext"}, "x_spool": {"u"}}
+    states = {o.variable.name: {d.name for d in o.dependencies if d.causality != "input"} for o in md.outputs}
+    assert states == {"x": {"x"}, "v": {"v"}, "p_L": {"p_L"}, "a": {"x", "v", "p_L"}, "x_spool": set()}

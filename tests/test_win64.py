@@ -134,11 +134,12 @@ def exported_names(dump: str) -> set[str]:
     return set(re.findall(r"^\s*\[\s*\d+\] (\w+)$", table[1], re.M)) if len(table) == 2 else set()
 
 
-def declared_functions(fmi: int) -> set[str]:
-    """The functions a Co-Simulation FMU exports: every function the FMI header declares for export (FMI2_Export /
-    FMI3_Export lines), except, in FMI 2.0, the Model Exchange ones (FMI 3.0 asks for every function)."""
+def declared_functions(fmi: int, model_exchange: bool = False) -> set[str]:
+    """The functions an FMU exports: every function the FMI header declares for export (FMI2_Export /
+    FMI3_Export lines), except, in FMI 2.0, the Model Exchange ones unless the FMU provides Model Exchange (FMI 3.0
+    asks for every function)."""
     text = (SRC / "include" / HEADERS[fmi]).read_text()
-    if fmi == 2:  # the declarations of the ME-only functions stand between these two section comments
+    if fmi == 2 and not model_exchange:  # the declarations of the ME-only functions stand between these two section comments
         me = text.rindex("Functions for FMI2 for Model Exchange")
         text = text[:me] + text[text.index("Functions for FMI2 for Co-Simulation", me):]
     return set(re.findall(rf"FMI{fmi}_Export\s+\w+TYPE\s+(fmi{fmi}\w+);", text))
@@ -157,7 +158,7 @@ def test_dll_imports_only_system_dlls_and_exports_exactly_the_fmi_functions(unpa
     assert imports, f"no import table found in {dll(unpacked, model, fmi)}"
     foreign = {name for name in imports if name not in SYSTEM_DLLS and not UCRT.match(name)}
     assert not foreign, f"{model} FMI {fmi}.0 DLL imports {sorted(foreign)}"
-    declared = declared_functions(fmi)
+    declared = declared_functions(fmi, read_model_description(str(fmu_file(model, fmi))).modelExchange is not None)
     assert len(declared) > 20
     assert exported_names(dump) == declared
     print(f"{model} FMI {fmi}.0 win64: imports {sorted(imports)}, exports {len(declared)} fmi{fmi} functions")

@@ -1,7 +1,9 @@
-/* Shared FMI 3.0 Co-Simulation API layer for every model of this project.
+/* Shared FMI 3.0 API layer for every model of this project: Co-Simulation, and Model Exchange for a model that
+ * declares it (MODEL_HAS_ME).
  *
  * The FMI 3.0 side of everything that is not physics: the entry points, their argument checks, the state machine
- * (Instantiated, Initialization Mode, Step Mode, Terminated; no Event Mode, no Configuration Mode, no clocks) and
+ * (Instantiated, Initialization Mode, Step Mode, Terminated; Model Exchange: Event Mode and Continuous-Time Mode;
+ * Co-Simulation has no Event Mode; no Configuration Mode, no clocks) and
  * logging. Value references, bounds, initialization, stepping and FMU states are the version-independent core
  * (fmu_core.c, shared with the FMI 2.0 glue fmu_glue.c). Float64 and Int32 variables, scalars or arrays (one value
  * reference per array, nValues counting the elements). Every entry point of fmi3Functions.h exists; the ones this
@@ -112,6 +114,28 @@ static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char 
 #define NO_CLOCKS "the FMU has no clocks"
 #define NO_MODEL_EXCHANGE "a Model Exchange function, and this is a Co-Simulation FMU only"
 
+/* The instance for a Model Exchange function: the FMU must provide Model Exchange, the instance must have been
+ * instantiated for it, and its mode must be in allowed; otherwise NULL (after logging). */
+static Instance *enter_me(fmi3Instance instance, const char *fn, int allowed) {
+    Instance *inst;
+    if (!MODEL_HAS_ME) {
+        unsupported(instance, fn, NO_MODEL_EXCHANGE);
+        return NULL;
+    }
+    inst = enter(instance, fn, MODES_ALL);
+    if (inst == NULL) return NULL;
+    if (!inst->core.model_exchange) {
+        fail(inst, "%s: not supported: a Model Exchange function, and the instance was instantiated for "
+                   "Co-Simulation", fn);
+        return NULL;
+    }
+    return enter(instance, fn, allowed);
+}
+
+#define ENTER_ME(fn, allowed)                              \
+    Instance *inst = enter_me(instance, #fn, (allowed));   \
+    if (inst == NULL) return fmi3Error
+
 /* ------------------------------------------------------------------------------------------------ lifecycle */
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
@@ -144,6 +168,29 @@ static void log_instantiate(fmi3InstanceEnvironment env, fmi3LogMessageCallback 
     va_end(ap);
 }
 
+/* A new instance in state Instantiated (the name and token checked by the caller); NULL when out of memory. */
+static Instance *new_instance(const char *fn, fmi3String instanceName, fmi3Boolean loggingOn,
+                              fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
+                              int model_exchange) {
+    Instance *inst = (Instance *)calloc(1, sizeof(Instance));
+    const size_t name_len = strlen(instanceName);
+    if (inst == NULL || (inst->name = (char *)malloc(name_len + 1)) == NULL) {
+        free(inst);
+        log_instantiate(instanceEnvironment, logMessage, "%s: out of memory", fn);
+        return NULL;
+    }
+    memcpy(inst->name, instanceName, name_len + 1);
+    core_set_tag(&inst->tag, INSTANCE_MAGIC);
+    inst->env = instanceEnvironment;
+    inst->logger = logMessage;
+    inst->logging_on = loggingOn ? 1 : 0;
+    inst->core.s.mode = MODE_INSTANTIATED;
+    inst->core.model_exchange = model_exchange;
+    core_reset(&inst->core);
+    log_info(inst, "%s: %s instantiated as %s", fn, MODEL_IDENTIFIER, inst->name);
+    return inst;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                          fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
@@ -152,8 +199,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    Instance *inst;
-    size_t name_len;
     (void)resourcePath; /* this FMU has no resources */
     (void)visible;
     (void)earlyReturnAllowed; /* the FMU never returns early */
@@ -180,32 +225,32 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                         "intermediate update", (unsigned long)nRequiredIntermediateVariables);
         return NULL;
     }
-    inst = (Instance *)calloc(1, sizeof(Instance));
-    name_len = strlen(instanceName);
-    if (inst == NULL || (inst->name = (char *)malloc(name_len + 1)) == NULL) {
-        free(inst);
-        log_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: out of memory");
-        return NULL;
-    }
-    memcpy(inst->name, instanceName, name_len + 1);
-    core_set_tag(&inst->tag, INSTANCE_MAGIC);
-    inst->env = instanceEnvironment;
-    inst->logger = logMessage;
-    inst->logging_on = loggingOn ? 1 : 0;
-    inst->core.s.mode = MODE_INSTANTIATED;
-    core_reset(&inst->core);
-    log_info(inst, "fmi3InstantiateCoSimulation: %s instantiated as %s", MODEL_IDENTIFIER, inst->name);
-    return inst;
+    return new_instance("fmi3InstantiateCoSimulation", instanceName, loggingOn, instanceEnvironment, logMessage, 0);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
                                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    log_instantiate(instanceEnvironment, logMessage,
-                    "fmi3InstantiateModelExchange: not supported: %s is a Co-Simulation FMU only", MODEL_IDENTIFIER);
-    return NULL;
+    (void)resourcePath; /* this FMU has no resources */
+    (void)visible;
+    if (!MODEL_HAS_ME) {
+        log_instantiate(instanceEnvironment, logMessage,
+                        "fmi3InstantiateModelExchange: not supported: %s is a Co-Simulation FMU only",
+                        MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (instanceName == NULL) {
+        log_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateModelExchange: argument instanceName is NULL");
+        return NULL;
+    }
+    if (instantiationToken == NULL || strcmp(instantiationToken, MODEL_GUID) != 0) {
+        log_instantiate(instanceEnvironment, logMessage,
+                        "fmi3InstantiateModelExchange: instantiationToken %.60s does not match %s",
+                        instantiationToken != NULL ? instantiationToken : "(NULL)", MODEL_GUID);
+        return NULL;
+    }
+    return new_instance("fmi3InstantiateModelExchange", instanceName, loggingOn, instanceEnvironment, logMessage, 1);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -251,17 +296,25 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     char msg[CORE_MSG_LEN];
     ENTER(fmi3ExitInitializationMode, MODE_INIT);
+    if (inst->core.model_exchange && core_check_model_exchange(&inst->core, msg))
+        return fail(inst, "fmi3ExitInitializationMode: %s", msg);
     if (core_exit_initialization(&inst->core, msg)) return fail(inst, "fmi3ExitInitializationMode: %s", msg);
-    inst->core.s.mode = MODE_STEP_COMPLETE; /* no Event Mode: straight into Step Mode */
+    /* Model Exchange: into Event Mode; Co-Simulation has no Event Mode: straight into Step Mode */
+    inst->core.s.mode = inst->core.model_exchange ? MODE_EVENT : MODE_STEP_COMPLETE;
     return fmi3OK;
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    return unsupported(instance, "fmi3EnterEventMode", NO_EVENT_MODE);
+    Instance *inst = enter(instance, "fmi3EnterEventMode", MODES_ALL);
+    if (inst == NULL) return fmi3Error;
+    if (!inst->core.model_exchange) return fail(inst, "fmi3EnterEventMode: not supported: " NO_EVENT_MODE);
+    if (enter(instance, "fmi3EnterEventMode", MODE_CONTINUOUS) == NULL) return fmi3Error;
+    inst->core.s.mode = MODE_EVENT;
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    ENTER(fmi3Terminate, MODE_STEP_COMPLETE);
+    ENTER(fmi3Terminate, MODE_STEP_COMPLETE | MODE_EVENT | MODE_CONTINUOUS);
     inst->core.s.mode = MODE_TERMINATED;
     return fmi3OK;
 }
@@ -420,6 +473,10 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     ENTER(fmi3SetFMUState, MODES_ALL);
     REQUIRE_NONNULL(fmi3SetFMUState, FMUState);
     REQUIRE_SNAPSHOT(fmi3SetFMUState, "FMUState", snap);
+    {
+        char msg[CORE_MSG_LEN];
+        if (core_check_snapshot_kind(&inst->core, snap, msg)) return fail(inst, "fmi3SetFMUState: FMUState %s", msg);
+    }
     core_restore_snapshot(&inst->core, snap);
     return fmi3OK;
 }
@@ -503,6 +560,9 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nValues) {
     size_t k, count;
     ENTER(fmi3GetOutputDerivatives, MODE_STEP_COMPLETE | MODE_TERMINATED | MODE_ERROR);
+    if (inst->core.model_exchange)
+        return fail(inst, "fmi3GetOutputDerivatives: a Co-Simulation function, but the instance was instantiated "
+                          "for Model Exchange");
     REQUIRE_ARRAY(fmi3GetOutputDerivatives, nValueReferences, valueReferences);
     REQUIRE_ARRAY(fmi3GetOutputDerivatives, nValueReferences, orders);
     REQUIRE_ARRAY(fmi3GetOutputDerivatives, nValues, values);
@@ -585,62 +645,112 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
-    return unsupported(instance, "fmi3UpdateDiscreteStates", NO_EVENT_MODE);
+    char msg[CORE_MSG_LEN];
+    int changed;
+    Instance *inst = enter(instance, "fmi3UpdateDiscreteStates", MODES_ALL);
+    if (inst == NULL) return fmi3Error;
+    if (!inst->core.model_exchange) return fail(inst, "fmi3UpdateDiscreteStates: not supported: " NO_EVENT_MODE);
+    if (enter(instance, "fmi3UpdateDiscreteStates", MODE_EVENT) == NULL) return fmi3Error;
+    REQUIRE_NONNULL(fmi3UpdateDiscreteStates, discreteStatesNeedUpdate);
+    REQUIRE_NONNULL(fmi3UpdateDiscreteStates, terminateSimulation);
+    REQUIRE_NONNULL(fmi3UpdateDiscreteStates, nominalsOfContinuousStatesChanged);
+    REQUIRE_NONNULL(fmi3UpdateDiscreteStates, valuesOfContinuousStatesChanged);
+    REQUIRE_NONNULL(fmi3UpdateDiscreteStates, nextEventTimeDefined);
+    REQUIRE_NONNULL(fmi3UpdateDiscreteStates, nextEventTime);
+    if (core_event_update(&inst->core, &changed, msg)) return fail(inst, "fmi3UpdateDiscreteStates: %s", msg);
+    *discreteStatesNeedUpdate = fmi3False; /* one update settles the end stops */
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = changed ? fmi3True : fmi3False;
+    *nextEventTimeDefined = fmi3False; /* no time events */
+    *nextEventTime = 0.0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return unsupported(instance, "fmi3EnterContinuousTimeMode", NO_MODEL_EXCHANGE);
+    ENTER_ME(fmi3EnterContinuousTimeMode, MODE_EVENT);
+    inst->core.s.mode = MODE_CONTINUOUS;
+    return fmi3OK;
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return unsupported(instance, "fmi3CompletedIntegratorStep", NO_MODEL_EXCHANGE);
+    ENTER_ME(fmi3CompletedIntegratorStep, MODE_CONTINUOUS);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    REQUIRE_NONNULL(fmi3CompletedIntegratorStep, enterEventMode);
+    REQUIRE_NONNULL(fmi3CompletedIntegratorStep, terminateSimulation);
+    *enterEventMode = fmi3False; /* the end stops are state events: the event indicators say when */
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    (void)time;
-    return unsupported(instance, "fmi3SetTime", NO_MODEL_EXCHANGE);
+    char msg[CORE_MSG_LEN];
+    ENTER_ME(fmi3SetTime, MODE_EVENT | MODE_CONTINUOUS);
+    if (core_set_time(&inst->core, time, msg)) return fail(inst, "fmi3SetTime: %s", msg);
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return unsupported(instance, "fmi3SetContinuousStates", NO_MODEL_EXCHANGE);
+    char msg[CORE_MSG_LEN];
+    ENTER_ME(fmi3SetContinuousStates, MODE_CONTINUOUS);
+    REQUIRE_ARRAY(fmi3SetContinuousStates, nContinuousStates, continuousStates);
+    if (core_set_states(&inst->core, continuousStates, nContinuousStates, msg))
+        return fail(inst, "fmi3SetContinuousStates: %s", msg);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    (void)derivatives; (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStateDerivatives", NO_MODEL_EXCHANGE);
+    char msg[CORE_MSG_LEN];
+    ENTER_ME(fmi3GetContinuousStateDerivatives, MODES_ME_GET);
+    REQUIRE_ARRAY(fmi3GetContinuousStateDerivatives, nContinuousStates, derivatives);
+    if (core_get_derivatives(&inst->core, derivatives, nContinuousStates, msg))
+        return fail(inst, "fmi3GetContinuousStateDerivatives: %s", msg);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    (void)eventIndicators; (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetEventIndicators", NO_MODEL_EXCHANGE);
+    char msg[CORE_MSG_LEN];
+    ENTER_ME(fmi3GetEventIndicators, MODES_ME_GET);
+    REQUIRE_ARRAY(fmi3GetEventIndicators, nEventIndicators, eventIndicators);
+    if (core_get_event_indicators(&inst->core, eventIndicators, nEventIndicators, msg))
+        return fail(inst, "fmi3GetEventIndicators: %s", msg);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStates", NO_MODEL_EXCHANGE);
+    char msg[CORE_MSG_LEN];
+    ENTER_ME(fmi3GetContinuousStates, MODES_ME_GET);
+    REQUIRE_ARRAY(fmi3GetContinuousStates, nContinuousStates, continuousStates);
+    if (core_get_states(&inst->core, continuousStates, nContinuousStates, msg))
+        return fail(inst, "fmi3GetContinuousStates: %s", msg);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    (void)nominals; (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNominalsOfContinuousStates", NO_MODEL_EXCHANGE);
+    char msg[CORE_MSG_LEN];
+    ENTER_ME(fmi3GetNominalsOfContinuousStates, MODES_ME_GET | MODE_INSTANTIATED);
+    REQUIRE_ARRAY(fmi3GetNominalsOfContinuousStates, nContinuousStates, nominals);
+    if (core_get_nominals(nominals, nContinuousStates, msg))
+        return fail(inst, "fmi3GetNominalsOfContinuousStates: %s", msg);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetNumberOfEventIndicators", NO_MODEL_EXCHANGE);
+    ENTER_ME(fmi3GetNumberOfEventIndicators, MODES_ALL);
+    REQUIRE_NONNULL(fmi3GetNumberOfEventIndicators, nEventIndicators);
+    *nEventIndicators = N_EVENT_INDICATORS;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNumberOfContinuousStates", NO_MODEL_EXCHANGE);
+    ENTER_ME(fmi3GetNumberOfContinuousStates, MODES_ALL);
+    REQUIRE_NONNULL(fmi3GetNumberOfContinuousStates, nContinuousStates);
+    *nContinuousStates = N_CONTINUOUS_STATES;
+    return fmi3OK;
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {

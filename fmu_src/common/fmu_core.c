@@ -97,7 +97,9 @@ static int may_set(const Core *core, const VarInfo *var) {
     if (var->causality == CAUS_OUTPUT || var->causality == CAUS_CALCULATED_PARAMETER ||
         var->causality == CAUS_INDEPENDENT)
         return 0;
+    if (var->causality == CAUS_LOCAL) return 0;
     if (core->s.mode == MODE_INSTANTIATED || core->s.mode == MODE_INIT) return 1;
+    if (core->s.mode == MODE_CONTINUOUS) return var->causality == CAUS_INPUT; /* parameters in Event Mode only */
     return var->causality == CAUS_INPUT || var->variability == VAR_TUNABLE;
 }
 
@@ -109,6 +111,8 @@ const char *core_mode_name(Addressing addr, Mode mode) {
     case MODE_STEP_FAILED: return "stepFailed";
     case MODE_TERMINATED: return addr == ADDR_FMI2 ? "terminated" : "Terminated";
     case MODE_ERROR: return "error";
+    case MODE_EVENT: return addr == ADDR_FMI2 ? "eventMode" : "Event Mode";
+    case MODE_CONTINUOUS: return addr == ADDR_FMI2 ? "continuousTimeMode" : "Continuous-Time Mode";
     }
     return "unknown";
 }
@@ -179,7 +183,7 @@ static int write_values(Core *core, Addressing addr, VarType type, const unsigne
                         const double real[], const int integer[], int parameters, char msg[CORE_MSG_LEN]) {
     size_t k, j, count, pos;
     ModelData before;
-    parameters = parameters && core->s.mode == MODE_STEP_COMPLETE;
+    parameters = parameters && (core->s.mode == MODE_STEP_COMPLETE || core->s.mode == MODE_EVENT);
     if (parameters) before = core->s.data;
     if (addr == ADDR_FMI2) { /* one value per reference (core_set has checked nvalues == nvr) */
         if (type == VT_REAL)
@@ -353,6 +357,118 @@ int core_do_step(Core *core, double t, double h, char msg[CORE_MSG_LEN]) {
     return 0;
 }
 
+/* ------------------------------------------------------------------------------------------------ Model Exchange */
+
+static const size_t n_states = N_CONTINUOUS_STATES, n_indicators = N_EVENT_INDICATORS;
+
+/* Checks the length n of a state vector (or of the event indicators, with indicators set). */
+static int check_length(size_t n, int indicators, char msg[CORE_MSG_LEN]) {
+    const size_t expected = indicators ? n_indicators : n_states;
+    if (n == expected) return 0;
+    snprintf(msg, CORE_MSG_LEN, "%s = %lu, but %s has %lu %s", indicators ? "nEventIndicators" : "nContinuousStates",
+             (unsigned long)n, MODEL_IDENTIFIER, (unsigned long)expected,
+             indicators ? "event indicators" : "continuous states");
+    return 1;
+}
+
+int core_set_time(Core *core, double time, char msg[CORE_MSG_LEN]) {
+    if (!isfinite(time)) {
+        snprintf(msg, CORE_MSG_LEN, "time = %g is not finite", time);
+        return 1;
+    }
+    core->s.time = time;
+    core->outputs_dirty = 1;
+    return 0;
+}
+
+int core_set_states(Core *core, const double x[], size_t n, char msg[CORE_MSG_LEN]) {
+    size_t k;
+    if (check_length(n, 0, msg)) return 1;
+    for (k = 0; k < n_states; k++)
+        if (!isfinite(x[k])) {
+            snprintf(msg, CORE_MSG_LEN, "x[%lu] = %g is not finite", (unsigned long)k, x[k]);
+            return 1;
+        }
+    for (k = 0; k < n_states; k++) core->s.data.real[MODEL_STATE_INDEX[k]] = x[k];
+    core->outputs_dirty = 1;
+    return 0;
+}
+
+int core_get_states(Core *core, double x[], size_t n, char msg[CORE_MSG_LEN]) {
+    size_t k;
+    if (check_length(n, 0, msg)) return 1;
+    if (update_outputs(core, "", msg)) return 1;
+    for (k = 0; k < n_states; k++) x[k] = core->s.data.real[MODEL_STATE_INDEX[k]];
+    return 0;
+}
+
+int core_get_derivatives(Core *core, double dx[], size_t n, char msg[CORE_MSG_LEN]) {
+    size_t k;
+    if (check_length(n, 0, msg)) return 1;
+    if (update_outputs(core, "", msg)) return 1;
+#if N_CONTINUOUS_STATES > 0
+    model_derivatives(&core->s.data, dx);
+#endif
+    for (k = 0; k < n_states; k++)
+        if (!isfinite(dx[k])) {
+            snprintf(msg, CORE_MSG_LEN, "the derivative of the state %lu is %g (the states or inputs overflow the "
+                     "model)", (unsigned long)k, dx[k]);
+            return 1;
+        }
+    return 0;
+}
+
+int core_get_event_indicators(Core *core, double z[], size_t n, char msg[CORE_MSG_LEN]) {
+    size_t k;
+    if (check_length(n, 1, msg)) return 1;
+    if (update_outputs(core, "", msg)) return 1;
+    for (k = 0; k < n_indicators; k++) z[k] = core->s.data.real[MODEL_EVENT_INDICATOR_INDEX[k]];
+    return 0;
+}
+
+int core_get_nominals(double nominals[], size_t n, char msg[CORE_MSG_LEN]) {
+    size_t k;
+    if (check_length(n, 0, msg)) return 1;
+    for (k = 0; k < n_states; k++) nominals[k] = MODEL_STATE_NOMINAL[k];
+    return 0;
+}
+
+int core_event_update(Core *core, int *states_changed, char msg[CORE_MSG_LEN]) {
+    *states_changed = 0;
+#if N_CONTINUOUS_STATES > 0
+    model_event_update(&core->s.data, states_changed);
+#endif
+    core->outputs_dirty = 1;
+    return update_outputs(core, "after the event update: ", msg);
+}
+
+int core_check_model_exchange(const Core *core, char msg[CORE_MSG_LEN]) {
+#if N_CONTINUOUS_STATES > 0
+    char inner[MODEL_MSG_LEN];
+    if (model_check_model_exchange(&core->s.data, inner)) {
+        snprintf(msg, CORE_MSG_LEN, "%s", inner);
+        return 1;
+    }
+#else
+    (void)core;
+    (void)msg;
+#endif
+    return 0;
+}
+
+int core_check_snapshot_kind(const Core *core, const void *p, char msg[CORE_MSG_LEN]) {
+    const Mode mode = ((const Snapshot *)p)->s.mode;
+    const int me_mode = mode == MODE_EVENT || mode == MODE_CONTINUOUS;
+    const int cs_mode = mode == MODE_STEP_COMPLETE || mode == MODE_STEP_FAILED;
+    if ((core->model_exchange && cs_mode) || (!core->model_exchange && me_mode)) {
+        snprintf(msg, CORE_MSG_LEN, "was taken in state %s of a %s instance, and this is a %s instance",
+                 core_mode_name(ADDR_FMI2, mode), me_mode ? "Model Exchange" : "Co-Simulation",
+                 core->model_exchange ? "Model Exchange" : "Co-Simulation");
+        return 1;
+    }
+    return 0;
+}
+
 /* ------------------------------------------------------------------------------------------------ FMU states */
 
 int core_check_snapshot(const void *p, char msg[CORE_MSG_LEN]) {
@@ -481,7 +597,7 @@ int core_decode(const unsigned char *buf, size_t size, Snapshot *snap, char msg[
     }
     mode = get_u32(buf + 68);
     if (!(mode == MODE_INSTANTIATED || mode == MODE_INIT || mode == MODE_STEP_COMPLETE || mode == MODE_STEP_FAILED ||
-          mode == MODE_TERMINATED)) {
+          mode == MODE_TERMINATED || (MODEL_HAS_ME && (mode == MODE_EVENT || mode == MODE_CONTINUOUS)))) {
         snprintf(msg, CORE_MSG_LEN, "invalid FMI state %lu", (unsigned long)mode);
         return 1;
     }

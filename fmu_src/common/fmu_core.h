@@ -12,20 +12,27 @@
 
 #include "fmu_glue.h"
 
-/* The life-cycle states. FMI 3.0's Step Mode is MODE_STEP_COMPLETE; MODE_STEP_FAILED is only reached in FMI 2.0. */
+/* The life-cycle states. FMI 3.0's Step Mode is MODE_STEP_COMPLETE; MODE_STEP_FAILED is only reached in FMI 2.0.
+ * Co-Simulation instances use MODE_STEP_*, Model Exchange instances MODE_EVENT and MODE_CONTINUOUS. */
 typedef enum {
     MODE_INSTANTIATED = 1 << 0,
     MODE_INIT = 1 << 1,
     MODE_STEP_COMPLETE = 1 << 2,
     MODE_STEP_FAILED = 1 << 3,
     MODE_TERMINATED = 1 << 4,
-    MODE_ERROR = 1 << 5
+    MODE_ERROR = 1 << 5,
+    MODE_EVENT = 1 << 6,
+    MODE_CONTINUOUS = 1 << 7
 } Mode;
 
-#define MODES_ALL (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR)
+#define MODES_ALL (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | \
+                   MODE_ERROR | MODE_EVENT | MODE_CONTINUOUS)
 #define MODES_HEALTHY (MODES_ALL & ~MODE_ERROR)
-#define MODES_GET (MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR)
-#define MODES_SET (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE)
+#define MODES_GET (MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR | MODE_EVENT | \
+                   MODE_CONTINUOUS)
+#define MODES_SET (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE | MODE_EVENT | MODE_CONTINUOUS)
+/* Model Exchange: where the derivatives, event indicators and states may be read */
+#define MODES_ME_GET (MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
 #define MODES_STATUS (MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED)
 
 #define SNAPSHOT_MAGIC 0x534e4150u /* "SNAP" */
@@ -56,6 +63,7 @@ typedef struct {
 /* The core's part of an instance. */
 typedef struct {
     CoreState s;
+    int model_exchange; /* instantiated for Model Exchange (kept by reset and by restoring a state) */
     int outputs_dirty;
     const VarInfo *nonfinite; /* the first non-finite output of the last output calculation, or NULL */
 } Core;
@@ -106,6 +114,21 @@ int core_exit_initialization(Core *core, char msg[CORE_MSG_LEN]);
 
 /* Checks the arguments of a communication step from t to t + h and performs it. */
 int core_do_step(Core *core, double t, double h, char msg[CORE_MSG_LEN]);
+
+/* Model Exchange (N_CONTINUOUS_STATES continuous states, N_EVENT_INDICATORS indicators; every n is checked against them):
+ * the time, the states, the derivatives, the event indicators, the nominals, Event Mode's update of the discrete
+ * states (*states_changed: the continuous states were reset), and the check on leaving initialization. */
+int core_set_time(Core *core, double time, char msg[CORE_MSG_LEN]);
+int core_set_states(Core *core, const double x[], size_t n, char msg[CORE_MSG_LEN]);
+int core_get_states(Core *core, double x[], size_t n, char msg[CORE_MSG_LEN]);
+int core_get_derivatives(Core *core, double dx[], size_t n, char msg[CORE_MSG_LEN]);
+int core_get_event_indicators(Core *core, double z[], size_t n, char msg[CORE_MSG_LEN]);
+int core_get_nominals(double nominals[], size_t n, char msg[CORE_MSG_LEN]);
+int core_event_update(Core *core, int *states_changed, char msg[CORE_MSG_LEN]);
+int core_check_model_exchange(const Core *core, char msg[CORE_MSG_LEN]);
+/* Nonzero (with a message) if a state of mode may not be restored into this instance: a Co-Simulation state into
+ * a Model Exchange instance or the reverse. */
+int core_check_snapshot_kind(const Core *core, const void *p, char msg[CORE_MSG_LEN]);
 
 /* Checks that p is an FMU state of this model; msg completes "<argument> ...". */
 int core_check_snapshot(const void *p, char msg[CORE_MSG_LEN]);

@@ -1,4 +1,5 @@
-/* Shared FMI 2.0 Co-Simulation API layer for every model of this project.
+/* Shared FMI 2.0 API layer for every model of this project: Co-Simulation, and Model Exchange for a model that
+ * declares it (MODEL_HAS_ME: its continuous states, derivatives and event indicators from model.toml).
  *
  * This file owns the FMI 2.0 side of everything that is not physics: the entry points, their argument checks, the
  * state machine and logging. Value references, bounds, initialization, stepping and FMU states are the
@@ -108,6 +109,14 @@ static fmi2Status check_snapshot(Instance *inst, const char *fn, const char *arg
 #define REQUIRE_ARRAY(fn, n, ptr)                                                        \
     if ((n) > 0 && (ptr) == NULL) return fail(inst, "%s: argument %s is NULL with n = %lu", #fn, #ptr, (unsigned long)(n))
 
+/* A Model Exchange function called on a Co-Simulation instance, or the reverse. */
+#define REQUIRE_ME(fn)                                                                                      \
+    if (!inst->core.model_exchange)                                                                         \
+    return fail(inst, "%s: a Model Exchange function, but the instance was instantiated for Co-Simulation", #fn)
+#define REQUIRE_CS(fn)                                                                                      \
+    if (inst->core.model_exchange)                                                                          \
+    return fail(inst, "%s: a Co-Simulation function, but the instance was instantiated for Model Exchange", #fn)
+
 /* ------------------------------------------------------------------------------------------------ variables */
 
 static fmi2Status set_values(Instance *inst, const char *fn, VarType type, const fmi2ValueReference vr[], size_t nvr,
@@ -151,9 +160,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         fail(&probe, "fmi2Instantiate: callback functions allocateMemory and freeMemory must not be NULL");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        fail(&probe, "fmi2Instantiate: fmuType = %d is not supported: %s is a Co-Simulation FMU only", (int)fmuType,
-             MODEL_IDENTIFIER);
+    if (fmuType != fmi2CoSimulation && !(MODEL_HAS_ME && fmuType == fmi2ModelExchange)) {
+        fail(&probe, "fmi2Instantiate: fmuType = %d is not supported: %s is %s", (int)fmuType, MODEL_IDENTIFIER,
+             MODEL_HAS_ME ? "a Co-Simulation and Model Exchange FMU" : "a Co-Simulation FMU only");
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
@@ -178,6 +187,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->cb = *functions;
     inst->logging_on = loggingOn ? 1 : 0;
     inst->core.s.mode = MODE_INSTANTIATED;
+    inst->core.model_exchange = fmuType == fmi2ModelExchange;
     core_reset(&inst->core);
     log_info(inst, "fmi2Instantiate: %s instantiated", MODEL_IDENTIFIER);
     return inst;
@@ -234,13 +244,15 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     char msg[CORE_MSG_LEN];
     ENTER(fmi2ExitInitializationMode, MODE_INIT);
+    if (inst->core.model_exchange && core_check_model_exchange(&inst->core, msg))
+        return fail(inst, "fmi2ExitInitializationMode: %s", msg);
     if (core_exit_initialization(&inst->core, msg)) return fail(inst, "fmi2ExitInitializationMode: %s", msg);
-    inst->core.s.mode = MODE_STEP_COMPLETE;
+    inst->core.s.mode = inst->core.model_exchange ? MODE_EVENT : MODE_STEP_COMPLETE;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    ENTER(fmi2Terminate, MODE_STEP_COMPLETE | MODE_STEP_FAILED);
+    ENTER(fmi2Terminate, MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_EVENT | MODE_CONTINUOUS);
     inst->core.s.mode = MODE_TERMINATED;
     return fmi2OK;
 }
@@ -337,6 +349,10 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     ENTER(fmi2SetFMUstate, MODES_ALL);
     REQUIRE_NONNULL(fmi2SetFMUstate, FMUstate);
     REQUIRE_SNAPSHOT(fmi2SetFMUstate, "FMUstate", snap);
+    {
+        char msg[CORE_MSG_LEN];
+        if (core_check_snapshot_kind(&inst->core, snap, msg)) return fail(inst, "fmi2SetFMUstate: FMUstate %s", msg);
+    }
     core_restore_snapshot(&inst->core, snap);
     return fmi2OK;
 }
@@ -443,6 +459,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     ENTER(fmi2GetStatus, MODES_STATUS);
+    REQUIRE_CS(fmi2GetStatus);
     REQUIRE_NONNULL(fmi2GetStatus, value);
     if (s != fmi2DoStepStatus) return discard(inst, "fmi2GetStatus: status kind %d is not provided", (int)s);
     *value = fmi2OK; /* steps are synchronous: the last one has completed */
@@ -451,6 +468,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     ENTER(fmi2GetRealStatus, MODES_STATUS);
+    REQUIRE_CS(fmi2GetRealStatus);
     REQUIRE_NONNULL(fmi2GetRealStatus, value);
     if (s != fmi2LastSuccessfulTime) return discard(inst, "fmi2GetRealStatus: status kind %d is not provided", (int)s);
     *value = inst->core.s.time;
@@ -459,12 +477,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     ENTER(fmi2GetIntegerStatus, MODES_STATUS);
+    REQUIRE_CS(fmi2GetIntegerStatus);
     REQUIRE_NONNULL(fmi2GetIntegerStatus, value);
     return discard(inst, "fmi2GetIntegerStatus: status kind %d is not provided", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     ENTER(fmi2GetBooleanStatus, MODES_STATUS);
+    REQUIRE_CS(fmi2GetBooleanStatus);
     REQUIRE_NONNULL(fmi2GetBooleanStatus, value);
     if (s != fmi2Terminated) return discard(inst, "fmi2GetBooleanStatus: status kind %d is not provided", (int)s);
     *value = fmi2False; /* the FMU never asks the master to terminate */
@@ -473,6 +493,103 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     ENTER(fmi2GetStringStatus, MODES_STATUS);
+    REQUIRE_CS(fmi2GetStringStatus);
     REQUIRE_NONNULL(fmi2GetStringStatus, value);
     return discard(inst, "fmi2GetStringStatus: status kind %d is not provided", (int)s);
 }
+
+/* ------------------------------------------------------------------------------------------------ Model Exchange */
+
+#if MODEL_HAS_ME
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    ENTER(fmi2EnterEventMode, MODE_CONTINUOUS);
+    inst->core.s.mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo) {
+    char msg[CORE_MSG_LEN];
+    int changed;
+    ENTER(fmi2NewDiscreteStates, MODE_EVENT);
+    REQUIRE_NONNULL(fmi2NewDiscreteStates, fmi2eventInfo);
+    if (core_event_update(&inst->core, &changed, msg)) return fail(inst, "fmi2NewDiscreteStates: %s", msg);
+    fmi2eventInfo->newDiscreteStatesNeeded = fmi2False; /* one update settles the end stops */
+    fmi2eventInfo->terminateSimulation = fmi2False;
+    fmi2eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    fmi2eventInfo->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
+    fmi2eventInfo->nextEventTimeDefined = fmi2False; /* no time events */
+    fmi2eventInfo->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    ENTER(fmi2EnterContinuousTimeMode, MODE_EVENT);
+    inst->core.s.mode = MODE_CONTINUOUS;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    ENTER(fmi2CompletedIntegratorStep, MODE_CONTINUOUS);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    REQUIRE_NONNULL(fmi2CompletedIntegratorStep, enterEventMode);
+    REQUIRE_NONNULL(fmi2CompletedIntegratorStep, terminateSimulation);
+    *enterEventMode = fmi2False; /* the end stops are state events: the event indicators say when */
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    char msg[CORE_MSG_LEN];
+    ENTER(fmi2SetTime, MODE_EVENT | MODE_CONTINUOUS);
+    if (core_set_time(&inst->core, time, msg)) return fail(inst, "fmi2SetTime: %s", msg);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    char msg[CORE_MSG_LEN];
+    ENTER(fmi2SetContinuousStates, MODE_CONTINUOUS);
+    REQUIRE_ARRAY(fmi2SetContinuousStates, nx, x);
+    if (core_set_states(&inst->core, x, nx, msg)) return fail(inst, "fmi2SetContinuousStates: %s", msg);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    char msg[CORE_MSG_LEN];
+    ENTER(fmi2GetDerivatives, MODES_ME_GET);
+    REQUIRE_ME(fmi2GetDerivatives);
+    REQUIRE_ARRAY(fmi2GetDerivatives, nx, derivatives);
+    if (core_get_derivatives(&inst->core, derivatives, nx, msg)) return fail(inst, "fmi2GetDerivatives: %s", msg);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    char msg[CORE_MSG_LEN];
+    ENTER(fmi2GetEventIndicators, MODES_ME_GET);
+    REQUIRE_ME(fmi2GetEventIndicators);
+    REQUIRE_ARRAY(fmi2GetEventIndicators, ni, eventIndicators);
+    if (core_get_event_indicators(&inst->core, eventIndicators, ni, msg))
+        return fail(inst, "fmi2GetEventIndicators: %s", msg);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    char msg[CORE_MSG_LEN];
+    ENTER(fmi2GetContinuousStates, MODES_ME_GET);
+    REQUIRE_ME(fmi2GetContinuousStates);
+    REQUIRE_ARRAY(fmi2GetContinuousStates, nx, x);
+    if (core_get_states(&inst->core, x, nx, msg)) return fail(inst, "fmi2GetContinuousStates: %s", msg);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    char msg[CORE_MSG_LEN];
+    ENTER(fmi2GetNominalsOfContinuousStates, MODES_ME_GET | MODE_INSTANTIATED);
+    REQUIRE_ME(fmi2GetNominalsOfContinuousStates);
+    REQUIRE_ARRAY(fmi2GetNominalsOfContinuousStates, nx, x_nominal);
+    if (core_get_nominals(x_nominal, nx, msg)) return fail(inst, "fmi2GetNominalsOfContinuousStates: %s", msg);
+    return fmi2OK;
+}
+
+#endif

@@ -14,7 +14,8 @@
 typedef enum { VT_REAL = 0, VT_INTEGER = 1 } VarType;
 typedef enum {
     CAUS_PARAMETER = 0, CAUS_INPUT = 1, CAUS_OUTPUT = 2, CAUS_CALCULATED_PARAMETER = 3,
-    CAUS_INDEPENDENT = 4 /* FMI 3.0 only: time */
+    CAUS_INDEPENDENT = 4, /* FMI 3.0 only: time */
+    CAUS_LOCAL = 5        /* computed, readable, never set: a state derivative or an event indicator */
 } Causality;
 typedef enum { VAR_FIXED = 0, VAR_TUNABLE = 1, VAR_CONTINUOUS = 2, VAR_DISCRETE = 3 } Variability;
 
@@ -64,6 +65,18 @@ void model_calculate_outputs(ModelData *data);
 /* Advances the model from t to t + h with inputs held. Returns 0 on success, otherwise writes a message.
  * Must not allocate. */
 int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]);
+
+/* Model Exchange (a model whose model.toml has interfaces = ["cs", "me"]; MODEL_HAS_ME, N_CONTINUOUS_STATES > 0):
+ *   model_check_model_exchange: the parameter choices Model Exchange cannot run (0, or a message), on leaving
+ *     initialization;
+ *   model_derivatives: the time derivatives of the N_CONTINUOUS_STATES continuous states at the current values, the function
+ *     the model's own Co-Simulation integrator calls;
+ *   model_event_update: Event Mode's update of the discrete states (the model's mode switches), which may reset the
+ *     continuous states (*states_changed = 1). The outputs, locals and event indicators come from
+ *     model_calculate_outputs. */
+int model_check_model_exchange(const ModelData *data, char msg[MODEL_MSG_LEN]);
+void model_derivatives(const ModelData *data, double derivatives[]);
+void model_event_update(ModelData *data, int *states_changed);
 
 #if defined(__GNUC__) && !defined(_WIN32)
 #pragma GCC visibility pop

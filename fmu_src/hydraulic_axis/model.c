@@ -16,6 +16,14 @@
  * The paper writes sgn(dx1/dt) inside b; the orifice physics uses the spool direction sign(u). They agree whenever
  * the piston moves in the direction the valve drives it.
  *
+ * Model Exchange (the same FMU, FMI 2.0 and 3.0): the states x, v, p_L; their derivatives are derivatives() below,
+ * the function the Co-Simulation integrator calls. The end stops are the discrete state `contact` (-1, 0, +1) with
+ * two event indicators (z_lower, z_upper): while the piston is free, x and L - x (a landing: Event Mode puts the
+ * piston on the stop at rest); while it rests on a stop, the net force at rest, signed so that it crosses zero when
+ * the force starts pulling the piston off the stop (a release). The spool stage is Co-Simulation only: its stop at
+ * +-1 would need two more indicators and states the ideal valve does not have, so valve_wn > 0 is refused on
+ * leaving initialization of a Model Exchange instance.
+ *
  * Optional servo-valve stage (valve_wn > 0): the orifice opens with the normalised spool position x_s instead of u,
  *
  *   d2x_s/dt2 = valve_wn^2 (u / valve_u_rated - x_s) - 2 valve_zeta valve_wn dx_s/dt,   |x_s| <= 1
@@ -200,12 +208,74 @@ void model_initialize(ModelData *data) {
     /* the valve stage starts centred (closed) and at rest */
     R(x_spool) = R(valve_wn) > 0.0 ? 0.0 : R(u) / R(valve_u_rated);
     data->internal[S_spool_v] = 0.0;
+    {
+        const Coefficients k = coefficients(data);
+        data->internal[S_contact] = contact_state(&k, R(x), R(v), R(p_L));
+    }
+}
+
+/* The piston's end-stop state of the last communication point or event (-1, 0, +1). */
+static int stored_contact(const ModelData *data) {
+    const double c = data->internal[S_contact];
+    return c < 0.0 ? -1 : c > 0.0 ? 1 : 0;
+}
+
+/* The state vector (x, v, p_L) of the ideal valve; the spool stage never reaches Model Exchange. */
+static void state_vector(const ModelData *data, double y[3]) {
+    y[0] = R(x);
+    y[1] = R(v);
+    y[2] = R(p_L);
+}
+
+void model_derivatives(const ModelData *data, double dy[]) {
+    const Coefficients k = coefficients(data);
+    double y[3];
+    state_vector(data, y);
+    derivatives(&k, stored_contact(data), 0, y, dy);
+}
+
+int model_check_model_exchange(const ModelData *data, char msg[MODEL_MSG_LEN]) {
+    if (R(valve_wn) > 0.0) {
+        snprintf(msg, MODEL_MSG_LEN, "valve_wn = %.17g: the spool stage is Co-Simulation only (Model Exchange has "
+                 "the states x, v, p_L of the ideal valve, valve_wn = 0)", R(valve_wn));
+        return 1;
+    }
+    return 0;
+}
+
+/* Event Mode: a piston past a stop lands on it at rest (inelastic, as in model_do_step); then the contact state of
+ * the (possibly reset) state, which releases a piston whose net force now pulls it off its stop. */
+void model_event_update(ModelData *data, int *states_changed) {
+    const Coefficients k = coefficients(data);
+    *states_changed = 0;
+    if (stored_contact(data) == 0 && (R(x) < 0.0 || R(x) > k.stroke)) {
+        R(x) = R(x) < 0.0 ? 0.0 : k.stroke;
+        R(v) = 0.0;
+        *states_changed = 1;
+    }
+    data->internal[S_contact] = contact_state(&k, R(x), R(v), R(p_L));
+    if (stored_contact(data) != 0 && R(v) != 0.0) {
+        R(v) = 0.0;
+        *states_changed = 1;
+    }
 }
 
 void model_calculate_outputs(ModelData *data) {
     const Coefficients k = coefficients(data);
-    R(a) = contact_state(&k, R(x), R(v), R(p_L)) ? 0.0 : net_force(&k, R(x), R(v), R(p_L)) / k.mass;
+    const int contact = stored_contact(data);
+    double y[N_STATES_MAX], dy[N_STATES_MAX];
+    R(a) = contact ? 0.0 : net_force(&k, R(x), R(v), R(p_L)) / k.mass;
     if (k.n == 3) R(x_spool) = k.spool_command; /* ideal valve: the spool is where u puts it */
+    y[0] = R(x);
+    y[1] = R(v);
+    y[2] = R(p_L);
+    y[3] = R(x_spool); /* the spool stage's states (read by derivatives() only when valve_wn > 0) */
+    y[4] = data->internal[S_spool_v];
+    derivatives(&k, contact, 0, y, dy);
+    R(dp_L) = dy[2];
+    /* the end stops' event indicators: the distance to the stop while free, the net force at rest on a stop */
+    R(z_lower) = contact == -1 ? -net_force(&k, R(x), 0.0, R(p_L)) : R(x);
+    R(z_upper) = contact == 1 ? net_force(&k, R(x), 0.0, R(p_L)) : k.stroke - R(x);
 }
 
 int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
@@ -215,6 +285,11 @@ int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {
     }
     if (!(R(x) >= 0.0 && R(x) <= R(L))) { /* a restored state must keep the piston within the stroke */
         snprintf(msg, MODEL_MSG_LEN, "x = %.17g is outside the stroke [0, L = %.17g]", R(x), R(L));
+        return 1;
+    }
+    if (!(data->internal[S_contact] == -1.0 || data->internal[S_contact] == 0.0 ||
+          data->internal[S_contact] == 1.0)) { /* a restored end-stop state */
+        snprintf(msg, MODEL_MSG_LEN, "the end-stop state %.17g is not -1, 0 or 1", data->internal[S_contact]);
         return 1;
     }
     if (R(valve_wn) > 0.0 && !(fabs(R(x_spool)) <= 1.0)) { /* a restored spool must be within the valve's range */
@@ -309,6 +384,7 @@ int model_do_step(ModelData *data, double t, double h, char msg[MODEL_MSG_LEN]) 
     R(x) = y[0];
     R(v) = y[1];
     R(p_L) = y[2];
+    data->internal[S_contact] = contact; /* the contact of the final state: contact_state(y) */
     if (k.n == 5) {
         R(x_spool) = y[3];
         data->internal[S_spool_v] = y[4];

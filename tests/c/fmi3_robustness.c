@@ -24,6 +24,7 @@
 
 static long n_checks, n_failed;
 static const char *section_name = "";
+static int model_exchange; /* the FMU provides Model Exchange (hydraulic_axis) */
 
 static int check_impl(int ok, int line, const char *fmt, ...) {
     n_checks++;
@@ -238,7 +239,18 @@ static void test_instantiate(const Api *api) {
     CHECK(c == NULL && logged(&log, "nRequiredIntermediateVariables"), "required intermediate variables accepted");
     memset(&log, 0, sizeof log);
     c = api->InstantiateModelExchange("x", api->token, "", fmi3False, fmi3False, &log, logger);
-    CHECK(c == NULL && logged(&log, "fmi3InstantiateModelExchange"), "Model Exchange instantiated");
+    if (model_exchange) {
+        CHECK(c != NULL, "Model Exchange refused: %s", log.count ? log.text[log.count - 1] : "");
+        if (c != NULL) api->FreeInstance(c);
+        memset(&log, 0, sizeof log);
+        c = api->InstantiateModelExchange("x", "{bad}", "", fmi3False, fmi3False, &log, logger);
+        CHECK(c == NULL && logged(&log, "instantiationToken"), "Model Exchange with a wrong token");
+        memset(&log, 0, sizeof log);
+        c = api->InstantiateModelExchange(NULL, api->token, "", fmi3False, fmi3False, &log, logger);
+        CHECK(c == NULL && logged(&log, "instanceName"), "Model Exchange with a NULL name");
+    } else {
+        CHECK(c == NULL && logged(&log, "fmi3InstantiateModelExchange"), "Model Exchange instantiated");
+    }
     memset(&log, 0, sizeof log);
     c = api->InstantiateScheduledExecution("x", api->token, "", fmi3False, fmi3False, &log, logger, NULL, NULL, NULL);
     CHECK(c == NULL && logged(&log, "fmi3InstantiateScheduledExecution"), "Scheduled Execution instantiated");
@@ -390,14 +402,14 @@ static void test_variables(const Api *api) {
         CHECK(inst_step_mode(&I), "step mode");
         EXPECT_ERROR(&I, is_float(v) ? api->GetFloat64(I.c, &v->vr, 1, two, 2) : api->GetInt32(I.c, &v->vr, 1, &iv, 2),
                      get_fn, "nValues = 2 for one scalar");
-        if (is(v, "output") || is(v, "independent") || strcmp(v->variability, "fixed") == 0) {
+        if (is(v, "output") || is(v, "local") || is(v, "independent") || strcmp(v->variability, "fixed") == 0) {
             CHECK(inst_step_mode(&I), "step mode");
             EXPECT_ERROR(&I, set1(&I, v, v->has_start ? v->start : 0.0), set_fn, "may not be set in Step Mode");
         } else {
             CHECK(inst_step_mode(&I), "step mode");
             CHECK(set1(&I, v, v->start) == fmi3OK, "%s vr %u to its start value in Step Mode", set_fn, v->vr);
         }
-        if (is(v, "output") || is(v, "independent")) continue;
+        if (is(v, "output") || is(v, "local") || is(v, "independent")) continue;
         api->Reset(I.c); /* Instantiated: every parameter and input may be set */
         if (is_float(v)) {
             EXPECT_ERROR(&I, set1(&I, v, NAN), set_fn, "NaN");
@@ -590,12 +602,98 @@ static void test_states(const Api *api) {
     api->FreeInstance(I.c);
 }
 
+/* Model Exchange: a fresh instance in Event Mode or, with continuous, in Continuous-Time Mode. */
+static int me_ready(Inst *I, const Api *api, int continuous) {
+    fmi3Boolean b[5];
+    fmi3Float64 t;
+    memset(I, 0, sizeof *I);
+    I->api = api;
+    I->c = api->InstantiateModelExchange("me", api->token, "", fmi3False, fmi3False, &I->log, logger);
+    if (I->c == NULL || api->EnterInitializationMode(I->c, fmi3False, 0.0, 0.0, fmi3False, 0.0) != fmi3OK ||
+        api->ExitInitializationMode(I->c) != fmi3OK)
+        return CHECK(0, "ME initialization: %s", I->log.count ? I->log.text[I->log.count - 1] : "");
+    if (!continuous) return 1;
+    return CHECK(api->UpdateDiscreteStates(I->c, &b[0], &b[1], &b[2], &b[3], &b[4], &t) == fmi3OK &&
+                     api->EnterContinuousTimeMode(I->c) == fmi3OK, "into Continuous-Time Mode");
+}
+
+static void test_model_exchange(const Api *api) {
+    Inst I;
+    fmi3Boolean b[5], enter = fmi3True, term = fmi3True;
+    fmi3Float64 t, x[4], dx[4], z[3], nominal[4];
+    size_t n = 0;
+    fmi3FMUState state = NULL;
+    section_name = "Model Exchange";
+    if (!model_exchange) return;
+#define ME_CASE(continuous, call, fn, what)                              \
+    if (me_ready(&I, api, (continuous))) {                                \
+        I.log.count = 0;                                                  \
+        EXPECT_ERROR(&I, (call), fn, what);                               \
+        api->FreeInstance(I.c);                                           \
+    }
+    ME_CASE(0, api->SetContinuousStates(I.c, x, 3), "fmi3SetContinuousStates", "states in Event Mode");
+    ME_CASE(0, api->EnterEventMode(I.c), "fmi3EnterEventMode", "Event Mode twice");
+    ME_CASE(0, api->DoStep(I.c, 0.0, 1e-3, fmi3True, &b[0], &b[1], &b[2], &t), "fmi3DoStep", "doStep in ME");
+    ME_CASE(0, api->UpdateDiscreteStates(I.c, NULL, &b[1], &b[2], &b[3], &b[4], &t), "fmi3UpdateDiscreteStates",
+            "NULL flag");
+    ME_CASE(1, api->UpdateDiscreteStates(I.c, &b[0], &b[1], &b[2], &b[3], &b[4], &t), "fmi3UpdateDiscreteStates",
+            "discrete states in Continuous-Time Mode");
+    ME_CASE(1, api->SetTime(I.c, INFINITY), "fmi3SetTime", "infinite time");
+    ME_CASE(1, api->SetContinuousStates(I.c, x, 4), "fmi3SetContinuousStates", "4 states");
+    ME_CASE(1, api->SetContinuousStates(I.c, NULL, 3), "fmi3SetContinuousStates", "NULL states");
+    ME_CASE(1, api->GetContinuousStateDerivatives(I.c, dx, 2), "fmi3GetContinuousStateDerivatives", "2 derivatives");
+    ME_CASE(1, api->GetEventIndicators(I.c, NULL, 2), "fmi3GetEventIndicators", "NULL indicators");
+    ME_CASE(1, api->GetNominalsOfContinuousStates(I.c, nominal, 1), "fmi3GetNominalsOfContinuousStates", "1 nominal");
+    ME_CASE(1, api->GetNumberOfContinuousStates(I.c, NULL), "fmi3GetNumberOfContinuousStates", "NULL count");
+    ME_CASE(1, api->CompletedIntegratorStep(I.c, fmi3True, &enter, NULL), "fmi3CompletedIntegratorStep",
+            "NULL terminateSimulation");
+    ME_CASE(1, api->GetOutputDerivatives(I.c, NULL, 0, NULL, NULL, 0), "fmi3GetOutputDerivatives",
+            "a Co-Simulation function in ME");
+#undef ME_CASE
+    if (inst_new(&I, api)) { /* a Co-Simulation instance */
+        CHECK(inst_step_mode(&I), "step mode");
+        EXPECT_ERROR(&I, api->GetContinuousStates(I.c, x, 3), "fmi3GetContinuousStates", "ME function on CS");
+        api->FreeInstance(I.c);
+    }
+    if (me_ready(&I, api, 1)) {
+        CHECK(api->GetNumberOfContinuousStates(I.c, &n) == fmi3OK && n == 3, "3 continuous states (%lu)",
+              (unsigned long)n);
+        CHECK(api->GetNumberOfEventIndicators(I.c, &n) == fmi3OK && n == 2, "2 event indicators (%lu)",
+              (unsigned long)n);
+        CHECK(api->GetNominalsOfContinuousStates(I.c, nominal, 3) == fmi3OK && nominal[2] == 1e6, "nominals");
+        x[0] = 0.2; x[1] = 0.05; x[2] = 3e6;
+        CHECK(api->SetTime(I.c, 0.01) == fmi3OK && api->SetContinuousStates(I.c, x, 3) == fmi3OK &&
+                  api->GetContinuousStateDerivatives(I.c, dx, 3) == fmi3OK,
+              "derivatives");
+        CHECK(dx[0] == 0.05 && isfinite(dx[1]) && isfinite(dx[2]), "dx/dt = v: %g %g %g", dx[0], dx[1], dx[2]);
+        CHECK(api->CompletedIntegratorStep(I.c, fmi3True, &enter, &term) == fmi3OK && !enter && !term,
+              "completed integrator step");
+        x[0] = 0.442 + 1e-6; x[1] = 0.1; x[2] = 0.0; /* past the upper stop */
+        api->SetContinuousStates(I.c, x, 3);
+        CHECK(api->GetEventIndicators(I.c, z, 2) == fmi3OK && z[1] < 0.0 && z[0] > 0.0, "indicators %g %g", z[0],
+              z[1]);
+        CHECK(api->GetFMUState(I.c, &state) == fmi3OK, "ME state");
+        CHECK(api->EnterEventMode(I.c) == fmi3OK &&
+                  api->UpdateDiscreteStates(I.c, &b[0], &b[1], &b[2], &b[3], &b[4], &t) == fmi3OK && !b[0] && !b[1] &&
+                  b[3] && !b[4],
+              "the landing on the upper stop resets the states");
+        CHECK(api->GetContinuousStates(I.c, x, 3) == fmi3OK && x[0] == 0.442 && x[1] == 0.0, "on the stop: %g %g",
+              x[0], x[1]);
+        CHECK(api->SetFMUState(I.c, state) == fmi3OK && api->GetContinuousStates(I.c, x, 3) == fmi3OK &&
+                  x[0] == 0.442 + 1e-6, "the ME state restored");
+        CHECK(api->Terminate(I.c) == fmi3OK, "terminate from Continuous-Time Mode");
+        api->FreeFMUState(I.c, &state);
+        api->FreeInstance(I.c);
+    }
+}
+
 int main(int argc, char **argv) {
     Api api, other;
     if (argc != 7) {
         fprintf(stderr, "usage: fmi3_robustness MODEL LIBRARY TOKEN VARIABLES OTHER_LIBRARY OTHER_TOKEN\n");
         return 2;
     }
+    model_exchange = strcmp(argv[1], "hydraulic_axis") == 0;
     if (!read_variables(argv[4])) { printf("FAIL: cannot read the variables from %s\n", argv[4]); return 1; }
     if (!load_api(&api, argv[2], argv[3]) || !load_api(&other, argv[5], argv[6])) return 1;
     test_instantiate(&api);
@@ -606,6 +704,7 @@ int main(int argc, char **argv) {
     test_time_and_steps(&api);
     test_unsupported(&api);
     test_states(&api);
+    test_model_exchange(&api);
     printf("%s: %ld checks, %ld failed\n", argv[1], n_checks, n_failed);
     dynlib_close(other.lib);
     dynlib_close(api.lib);

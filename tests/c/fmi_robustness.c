@@ -208,6 +208,17 @@ typedef struct {
     fmi2GetIntegerStatusTYPE *GetIntegerStatus;
     fmi2GetBooleanStatusTYPE *GetBooleanStatus;
     fmi2GetStringStatusTYPE *GetStringStatus;
+    /* Model Exchange: NULL when the library does not export them (a Co-Simulation-only FMU) */
+    fmi2EnterEventModeTYPE *EnterEventMode;
+    fmi2NewDiscreteStatesTYPE *NewDiscreteStates;
+    fmi2EnterContinuousTimeModeTYPE *EnterContinuousTimeMode;
+    fmi2CompletedIntegratorStepTYPE *CompletedIntegratorStep;
+    fmi2SetTimeTYPE *SetTime;
+    fmi2SetContinuousStatesTYPE *SetContinuousStates;
+    fmi2GetDerivativesTYPE *GetDerivatives;
+    fmi2GetEventIndicatorsTYPE *GetEventIndicators;
+    fmi2GetContinuousStatesTYPE *GetContinuousStates;
+    fmi2GetNominalsOfContinuousStatesTYPE *GetNominalsOfContinuousStates;
 } Api;
 
 static int load_symbol(DynLib handle, const char *name, void *fp, size_t fp_size) {
@@ -238,6 +249,11 @@ static int load_api(Api *api, const char *path) {
     LOAD(GetDirectionalDerivative); LOAD(SetRealInputDerivatives); LOAD(GetRealOutputDerivatives);
     LOAD(DoStep); LOAD(CancelStep);
     LOAD(GetStatus); LOAD(GetRealStatus); LOAD(GetIntegerStatus); LOAD(GetBooleanStatus); LOAD(GetStringStatus);
+#define LOAD_ME(fn) dynlib_symbol(api->handle, "fmi2" #fn, (void *)&api->fn, sizeof api->fn)
+    LOAD_ME(EnterEventMode); LOAD_ME(NewDiscreteStates); LOAD_ME(EnterContinuousTimeMode);
+    LOAD_ME(CompletedIntegratorStep); LOAD_ME(SetTime); LOAD_ME(SetContinuousStates); LOAD_ME(GetDerivatives);
+    LOAD_ME(GetEventIndicators); LOAD_ME(GetContinuousStates); LOAD_ME(GetNominalsOfContinuousStates);
+#undef LOAD_ME
     return ok;
 }
 
@@ -259,6 +275,7 @@ typedef struct {
 
 #define IN(name, vr, start) {name, vr, "Real", "input", "continuous", 1, start, 0, 0, 0, 0, 0, 0}
 #define OUT(name, vr) {name, vr, "Real", "output", "continuous", 0, 0, 0, 0, 0, 0, 0, 0}
+#define LOCAL(name, vr) {name, vr, "Real", "local", "continuous", 0, 0, 0, 0, 0, 0, 0, 0}
 #define PAR(name, vr, var, start) {name, vr, "Real", "parameter", var, 1, start, 0, 0, 0, 0, 0, 0}
 #define PAR_GT0(name, vr, var, start) {name, vr, "Real", "parameter", var, 1, start, 1, 1, 0.0, 0, 0, 0}
 #define PAR_GE0(name, vr, var, start) {name, vr, "Real", "parameter", var, 1, start, 1, 0, 0.0, 0, 0, 0}
@@ -275,6 +292,7 @@ static const Var PLANT_VARS[] = {
     {"valve_wn", 35, "Real", "parameter", "fixed", 1, 0.0, 1, 0, 0.0, 1, 0, 1.0e5},
     {"valve_zeta", 36, "Real", "parameter", "fixed", 1, 0.7, 1, 1, 0.0, 1, 0, 10.0},
     PAR_GT0("valve_u_rated", 37, "fixed", 10.0),
+    LOCAL("dp_L", 40), LOCAL("z_lower", 41), LOCAL("z_upper", 42),
 };
 
 static const Var FSMC_VARS[] = {
@@ -316,14 +334,15 @@ typedef struct {
     size_t n_vars;
     Kind kind;               /* selects the model-specific inputs, named cases and numerics */
     unsigned int n_internal; /* N_INTERNAL of the model's generated model_vars.h */
+    int model_exchange;      /* the FMU provides Model Exchange too */
 } Model;
 
 static const Model MODELS[] = {
-    {"hydraulic_axis", PLANT_VARS, sizeof PLANT_VARS / sizeof PLANT_VARS[0], KIND_PLANT, 2},
-    {"fsmc", FSMC_VARS, sizeof FSMC_VARS / sizeof FSMC_VARS[0], KIND_FSMC, 2},
+    {"hydraulic_axis", PLANT_VARS, sizeof PLANT_VARS / sizeof PLANT_VARS[0], KIND_PLANT, 3, 1},
+    {"fsmc", FSMC_VARS, sizeof FSMC_VARS / sizeof FSMC_VARS[0], KIND_FSMC, 2, 0},
     /* rng 2, noise, h_prev, x_prev, vf_prev, af_prev, obs 3, obs_w, obs_phi 9, obs_gamma 3, obs_gain 3, latched,
      * head, line 16 x 4 */
-    {"axis_sensors", SENSOR_VARS, sizeof SENSOR_VARS / sizeof SENSOR_VARS[0], KIND_SENSORS, 92},
+    {"axis_sensors", SENSOR_VARS, sizeof SENSOR_VARS / sizeof SENSOR_VARS[0], KIND_SENSORS, 92, 0},
 };
 
 static const Model *find_model(const char *id) {
@@ -344,7 +363,8 @@ static const Var *var_by_name(const Model *m, const char *name) {
 static unsigned int vr_of(const Model *m, const char *name) { return var_by_name(m, name)->vr; }
 
 static int is_real(const Var *v) { return strcmp(v->type, "Real") == 0; }
-static int is_output(const Var *v) { return strcmp(v->causality, "output") == 0; }
+/* outputs and locals alike: read, never set */
+static int is_output(const Var *v) { return strcmp(v->causality, "output") == 0 || strcmp(v->causality, "local") == 0; }
 static int is_input(const Var *v) { return strcmp(v->causality, "input") == 0; }
 static int is_fixed(const Var *v) { return strcmp(v->variability, "fixed") == 0; }
 
@@ -565,8 +585,13 @@ static void test_instantiate(const Ctx *X) {
     log_clear(&log);
 
     c = api->Instantiate("model_exchange", fmi2ModelExchange, X->fmu.guid, "", &cb, fmi2False, fmi2False);
-    CHECK(c == NULL, "fmi2ModelExchange accepted by a Co-Simulation-only FMU");
-    CHECK(log_has(&log, fmi2Error, "fmi2Instantiate", "fmuType"), "ModelExchange: no message (%s)", log_last(&log));
+    if (X->fmu.model->model_exchange) {
+        CHECK(c != NULL, "fmi2ModelExchange refused: %s", log_last(&log));
+        if (c != NULL) api->FreeInstance(c);
+    } else {
+        CHECK(c == NULL, "fmi2ModelExchange accepted by a Co-Simulation-only FMU");
+        CHECK(log_has(&log, fmi2Error, "fmi2Instantiate", "fmuType"), "ModelExchange: no message (%s)", log_last(&log));
+    }
     log_clear(&log);
 
     c = api->Instantiate("bad_type", (fmi2Type)7, X->fmu.guid, "", &cb, fmi2False, fmi2False);
@@ -2311,6 +2336,198 @@ static void test_threads(const Ctx *X) {
     }
 }
 
+/* ============================================================================================ Model Exchange */
+
+/* A fresh Model Exchange instance, initialized (Event Mode) and, with continuous, in Continuous-Time Mode. */
+static int me_ready(Inst *I, const Fmu *fmu, int continuous) {
+    fmi2EventInfo info;
+    memset(I, 0, sizeof *I);
+    I->api = fmu->api;
+    I->model = fmu->model;
+    I->guid = fmu->guid;
+    I->cb.logger = logger;
+    I->cb.allocateMemory = test_calloc;
+    I->cb.freeMemory = test_free;
+    I->cb.componentEnvironment = &I->log;
+    I->c = fmu->api->Instantiate("me", fmi2ModelExchange, fmu->guid, "", &I->cb, fmi2False, fmi2False);
+    if (!CHECK(I->c != NULL, "Model Exchange instantiation failed: %s", log_last(&I->log))) return 0;
+    if (!CHECK(inst_init(I, 0.0, 0, 0.0), "ME initialization failed: %s", log_last(&I->log))) return 0;
+    if (!continuous) return 1;
+    return CHECK(I->api->NewDiscreteStates(I->c, &info) == fmi2OK && I->api->EnterContinuousTimeMode(I->c) == fmi2OK,
+                 "into Continuous-Time Mode: %s", log_last(&I->log));
+}
+
+/* The plant's equations (model.c's header), written again: dx/dt, dv/dt, dp_L/dt of the free piston with the
+ * ideal valve above the orifice transition, at the default parameters (Table I). */
+static void plant_equations(const double y[3], double u, double f_ext, double dy[3]) {
+    const double A = 0.0013, B = 6400.0, Cd = 0.67, Fc = 120.0, G = 100.0, M = 30.0, Cip = 2.4e-13, Kv = 2.0e-5,
+                 Ps = 1.86e7, L = 0.442, beta = 3.45e8, rho = 850.0, vs = 1.0e-3;
+    const double sgn = (u > 0) - (u < 0);
+    dy[0] = y[1];
+    dy[1] = (A * y[2] - B * y[1] - Fc * tanh(y[1] / vs) - G * y[0] - f_ext) / M;
+    dy[2] = 4.0 * beta / (A * L) * (Cd * Kv * u * sqrt((Ps - sgn * y[2]) / rho) - A * y[1] - Cip * y[2]);
+}
+
+static void test_model_exchange(const Ctx *X) {
+    const Api *a = X->fmu.api;
+    Inst I;
+    fmi2EventInfo info;
+    fmi2Boolean enter_event = fmi2True, terminate = fmi2True;
+    double x[4], dx[4], z[3], nominal[4], want[3];
+    fmi2ValueReference vr_u, vr_wn;
+    fmi2FMUstate state = NULL;
+    fmi2Status status;
+    size_t k;
+    section("Model Exchange");
+    if (!X->fmu.model->model_exchange) {
+        CHECK(a->SetTime == NULL && a->GetDerivatives == NULL, "a Co-Simulation-only FMU exports fmi2GetDerivatives");
+        return;
+    }
+    if (!CHECK(a->SetTime && a->SetContinuousStates && a->GetDerivatives && a->GetEventIndicators &&
+               a->GetContinuousStates && a->GetNominalsOfContinuousStates && a->EnterEventMode &&
+               a->NewDiscreteStates && a->EnterContinuousTimeMode && a->CompletedIntegratorStep,
+               "a Model Exchange function is not exported"))
+        return;
+    vr_u = vr_of(X->fmu.model, "u");
+    vr_wn = vr_of(X->fmu.model, "valve_wn");
+
+    /* instantiated: the nominals only */
+    if (me_ready(&I, &X->fmu, 0)) inst_free(&I);
+    memset(&I, 0, sizeof I);
+    I.api = a;
+    I.cb.logger = logger; I.cb.allocateMemory = test_calloc; I.cb.freeMemory = test_free;
+    I.cb.componentEnvironment = &I.log;
+    I.c = a->Instantiate("me", fmi2ModelExchange, X->fmu.guid, "", &I.cb, fmi2False, fmi2False);
+    if (CHECK(I.c != NULL, "ME instance")) {
+        expect(&I, a->GetNominalsOfContinuousStates(I.c, nominal, 3), fmi2OK, "fmi2GetNominalsOfContinuousStates",
+               NULL, "nominals when instantiated");
+        CHECK(nominal[0] == 0.1 && nominal[1] == 0.1 && nominal[2] == 1e6, "nominals %g %g %g", nominal[0], nominal[1],
+              nominal[2]);
+        expect(&I, a->GetDerivatives(I.c, dx, 3), fmi2Error, "fmi2GetDerivatives", "illegal call sequence",
+               "derivatives when instantiated");
+        inst_free(&I);
+    }
+
+    /* wrong call sequences, each on a fresh instance (an error ends the instance) */
+#define ME_CASE(continuous, call, fn, sub, what)                          \
+    if (me_ready(&I, &X->fmu, (continuous))) {                             \
+        log_clear(&I.log);                                                \
+        expect(&I, (call), fmi2Error, fn, sub, what);                     \
+        inst_free(&I);                                                    \
+    }
+    ME_CASE(0, a->SetContinuousStates(I.c, x, 3), "fmi2SetContinuousStates", "illegal call sequence",
+            "states in Event Mode");
+    ME_CASE(0, a->CompletedIntegratorStep(I.c, fmi2True, &enter_event, &terminate), "fmi2CompletedIntegratorStep",
+            "illegal call sequence", "completed step in Event Mode");
+    ME_CASE(0, a->EnterEventMode(I.c), "fmi2EnterEventMode", "illegal call sequence", "event mode twice");
+    ME_CASE(0, a->DoStep(I.c, 0.0, 1e-3, fmi2True), "fmi2DoStep", "illegal call sequence", "doStep in ME");
+    ME_CASE(0, a->NewDiscreteStates(I.c, NULL), "fmi2NewDiscreteStates", "NULL", "NULL event info");
+    ME_CASE(1, a->NewDiscreteStates(I.c, &info), "fmi2NewDiscreteStates", "illegal call sequence",
+            "discrete states in Continuous-Time Mode");
+    ME_CASE(1, a->EnterContinuousTimeMode(I.c), "fmi2EnterContinuousTimeMode", "illegal call sequence",
+            "continuous-time mode twice");
+    ME_CASE(1, a->SetTime(I.c, NAN), "fmi2SetTime", "not finite", "NaN time");
+    ME_CASE(1, a->SetContinuousStates(I.c, x, 2), "fmi2SetContinuousStates", "nContinuousStates", "2 states");
+    ME_CASE(1, a->SetContinuousStates(I.c, NULL, 3), "fmi2SetContinuousStates", "NULL", "NULL states");
+    ME_CASE(1, a->GetDerivatives(I.c, dx, 4), "fmi2GetDerivatives", "nContinuousStates", "4 derivatives");
+    ME_CASE(1, a->GetDerivatives(I.c, NULL, 3), "fmi2GetDerivatives", "NULL", "NULL derivatives");
+    ME_CASE(1, a->GetEventIndicators(I.c, z, 1), "fmi2GetEventIndicators", "nEventIndicators", "1 indicator");
+    ME_CASE(1, a->GetContinuousStates(I.c, x, 0), "fmi2GetContinuousStates", "nContinuousStates", "0 states");
+    ME_CASE(1, a->GetNominalsOfContinuousStates(I.c, nominal, 5), "fmi2GetNominalsOfContinuousStates",
+            "nContinuousStates", "5 nominals");
+    ME_CASE(1, a->CompletedIntegratorStep(I.c, fmi2True, NULL, &terminate), "fmi2CompletedIntegratorStep", "NULL",
+            "NULL enterEventMode");
+    ME_CASE(1, a->GetStatus(I.c, fmi2DoStepStatus, &status), "fmi2GetStatus",
+            "illegal call sequence", "a Co-Simulation status in ME");
+    x[0] = 0.1; x[1] = NAN; x[2] = 0.0;
+    ME_CASE(1, a->SetContinuousStates(I.c, x, 3), "fmi2SetContinuousStates", "not finite", "NaN state");
+#undef ME_CASE
+    /* a Model Exchange function on a Co-Simulation instance */
+    if (inst_new(&I, &X->fmu, "cs", 0) != NULL) {
+        I.api->SetupExperiment(I.c, fmi2False, 0, 0, fmi2False, 0);
+        I.api->EnterInitializationMode(I.c);
+        log_clear(&I.log);
+        expect(&I, a->GetDerivatives(I.c, dx, 3), fmi2Error, "fmi2GetDerivatives", "Co-Simulation",
+               "derivatives of a CS instance");
+        inst_free(&I);
+    }
+    /* the spool stage is Co-Simulation only */
+    if (CHECK((I.c = a->Instantiate("me", fmi2ModelExchange, X->fmu.guid, "", &I.cb, fmi2False, fmi2False)) != NULL,
+              "ME instance")) {
+        double wn = 500.0;
+        a->SetupExperiment(I.c, fmi2False, 0, 0, fmi2False, 0);
+        a->EnterInitializationMode(I.c);
+        a->SetReal(I.c, &vr_wn, 1, &wn);
+        log_clear(&I.log);
+        expect(&I, a->ExitInitializationMode(I.c), fmi2Error, "fmi2ExitInitializationMode", "valve_wn",
+               "the spool stage in ME");
+        inst_free(&I);
+    }
+
+    /* the derivatives are the model's equations; the end stops are state events */
+    if (me_ready(&I, &X->fmu, 1)) {
+        static const double ys[][3] = {{0.144, 0.0, 1.1e4}, {0.2, 0.05, 3e6}, {0.3, -0.2, -5e6}, {0.1, 1e-4, 1e6}};
+        static const double us[] = {0.0, 2.0, -1.5, 0.3};
+        double u;
+        expect(&I, a->GetContinuousStates(I.c, x, 3), fmi2OK, "fmi2GetContinuousStates", NULL, "initial states");
+        CHECK(x[0] == 0.144 && x[1] == 0.0 && fabs(x[2] - 100.0 * 0.144 / 0.0013) < 1e-9, "initial state %g %g %g",
+              x[0], x[1], x[2]);
+        for (k = 0; k < sizeof us / sizeof us[0]; k++) {
+            u = us[k];
+            a->SetReal(I.c, &vr_u, 1, &u);
+            expect(&I, a->SetTime(I.c, 0.01 * (double)k), fmi2OK, "fmi2SetTime", NULL, "set time");
+            expect(&I, a->SetContinuousStates(I.c, ys[k], 3), fmi2OK, "fmi2SetContinuousStates", NULL, "set states");
+            expect(&I, a->GetDerivatives(I.c, dx, 3), fmi2OK, "fmi2GetDerivatives", NULL, "derivatives");
+            plant_equations(ys[k], u, 0.0, want);
+            CHECK(fabs(dx[0] - want[0]) <= 1e-12 * fabs(want[0]) && fabs(dx[1] - want[1]) <= 1e-12 * fabs(want[1]) &&
+                      fabs(dx[2] - want[2]) <= 1e-12 * fabs(want[2]),
+                  "derivatives at point %lu: %.17g %.17g %.17g, the equations give %.17g %.17g %.17g",
+                  (unsigned long)k, dx[0], dx[1], dx[2], want[0], want[1], want[2]);
+            expect(&I, a->CompletedIntegratorStep(I.c, fmi2True, &enter_event, &terminate), fmi2OK,
+                   "fmi2CompletedIntegratorStep", NULL, "completed step");
+            CHECK(!enter_event && !terminate, "CompletedIntegratorStep asks for an event or termination");
+        }
+        /* past the lower stop: the indicator has crossed zero; Event Mode puts the piston on the stop at rest */
+        u = 0.0;
+        a->SetReal(I.c, &vr_u, 1, &u);
+        x[0] = -1e-6; x[1] = -0.1; x[2] = 0.0;
+        a->SetContinuousStates(I.c, x, 3);
+        expect(&I, a->GetEventIndicators(I.c, z, 2), fmi2OK, "fmi2GetEventIndicators", NULL, "indicators");
+        CHECK(z[0] == -1e-6 && z[1] == 0.442 + 1e-6, "indicators past the stop %g %g", z[0], z[1]);
+        expect(&I, a->GetFMUstate(I.c, &state), fmi2OK, "fmi2GetFMUstate", NULL, "ME state");
+        expect(&I, a->EnterEventMode(I.c), fmi2OK, "fmi2EnterEventMode", NULL, "event mode");
+        expect(&I, a->NewDiscreteStates(I.c, &info), fmi2OK, "fmi2NewDiscreteStates", NULL, "the landing");
+        CHECK(info.valuesOfContinuousStatesChanged && !info.newDiscreteStatesNeeded && !info.terminateSimulation &&
+                  !info.nextEventTimeDefined, "event info after the landing");
+        a->GetContinuousStates(I.c, x, 3);
+        a->GetDerivatives(I.c, dx, 3);
+        a->GetEventIndicators(I.c, z, 2);
+        CHECK(x[0] == 0.0 && x[1] == 0.0 && dx[0] == 0.0 && dx[1] == 0.0 && z[0] == 0.0,
+              "on the stop: x %g v %g dx %g dv %g z %g", x[0], x[1], dx[0], dx[1], z[0]);
+        /* a state of the ME instance restores it (and not into a Co-Simulation instance) */
+        expect(&I, a->SetFMUstate(I.c, state), fmi2OK, "fmi2SetFMUstate", NULL, "restore the ME state");
+        a->GetContinuousStates(I.c, x, 3);
+        CHECK(x[0] == -1e-6 && x[1] == -0.1, "restored ME state: x %g v %g", x[0], x[1]);
+        expect(&I, a->EnterContinuousTimeMode(I.c), fmi2Error, "fmi2EnterContinuousTimeMode",
+               "illegal call sequence", "the restored state was in Continuous-Time Mode");
+        {
+            Inst C;
+            if (inst_step_mode(&C, &X->fmu, "cs_for_me_state")) {
+                expect(&C, a->SetFMUstate(C.c, state), fmi2Error, "fmi2SetFMUstate", "Model Exchange",
+                       "an ME state into a CS instance");
+                inst_free(&C);
+            }
+        }
+        a->FreeFMUstate(I.c, &state);
+        inst_free(&I);
+    }
+    if (me_ready(&I, &X->fmu, 1)) {
+        expect(&I, a->Terminate(I.c), fmi2OK, "fmi2Terminate", NULL, "terminate from Continuous-Time Mode");
+        expect(&I, a->GetDerivatives(I.c, dx, 3), fmi2OK, "fmi2GetDerivatives", NULL, "derivatives when terminated");
+        inst_free(&I);
+    }
+}
+
 /* ============================================================================================ main */
 
 static int list_model(const char *id) {
@@ -2371,6 +2588,7 @@ int main(int argc, char **argv) {
     test_reset(&X);
     test_states(&X);
     test_foreign(&X);
+    test_model_exchange(&X);
     if (X.fmu.model->kind == KIND_PLANT) test_plant_numerics(&X);
     else if (X.fmu.model->kind == KIND_SENSORS) test_sensor_numerics(&X);
     else test_fsmc_numerics(&X);

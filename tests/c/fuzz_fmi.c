@@ -13,7 +13,8 @@
  * Besides the sanitizers, the target aborts when an FMI rule of this project is broken:
  *   - a non-OK status from a live instance with a logger was not logged with that status and the function's name;
  *   - a logged message contains an unescaped '%', or a NULL instance name or category;
- *   - fmi2GetReal returned fmi2OK with a NaN or infinite value;
+ *   - fmi2GetReal (or, Model Exchange, fmi2GetDerivatives / fmi2GetEventIndicators) returned fmi2OK with a NaN or
+ *     infinite value;
  *   - after fmi2Error (and before fmi2Reset / fmi2SetFMUstate) fmi2DoStep or fmi2SetReal did not return fmi2Error;
  *   - fmi2DoStep allocated memory;
  *   - a serialized state that the FMU accepts does not serialize back to the same bytes, or a state the FMU just
@@ -163,7 +164,7 @@ static void op_instantiate(World *w, Reader *r) {
     Slot *s = &w->slot[u8(r) % N_SLOTS];
     uint8_t how = u8(r), guid_sel = u8(r), flags = u8(r);
     const char *guid = MODEL_GUID;
-    int guid_ok = 1;
+    int guid_ok = 1, type_ok;
     fmi2Type type = fmi2CoSimulation;
     char wrong[64];
     const char *name = (flags & 8) ? "name with %s and %n" : ((flags & 16) ? "" : "fuzz");
@@ -192,19 +193,20 @@ static void op_instantiate(World *w, Reader *r) {
     case 5: s->cb.componentEnvironment = NULL; s->has_logger = 0; break;
     default: break;
     }
+    type_ok = type == fmi2CoSimulation || (MODEL_HAS_ME && type == fmi2ModelExchange);
     begin(s, "fmi2Instantiate");
     s->c = fmi2Instantiate((flags & 4) ? NULL : name, type, guid, "", how % 8 == 6 ? NULL : &s->cb,
                            (flags & 32) ? fmi2True : fmi2False, (flags & 64) ? fmi2True : fmi2False);
     fail_countdown = 0;
     if (s->c == NULL) {
         /* refused: must have been for a reason, and reported when a logger could be */
-        int valid = guid_ok && type == fmi2CoSimulation && !(flags & 4) && how % 8 != 2 && how % 8 != 3 &&
+        int valid = guid_ok && type_ok && !(flags & 4) && how % 8 != 2 && how % 8 != 3 &&
                     how % 8 != 4 && how % 8 != 6;
         if (valid) abort();
         if (s->has_logger && how % 8 != 6 && !s->log.matched[fmi2Error]) abort();
         return;
     }
-    if (!guid_ok || type != fmi2CoSimulation || (flags & 4) || how % 8 == 2 || how % 8 == 3) abort();
+    if (!guid_ok || !type_ok || (flags & 4) || how % 8 == 2 || how % 8 == 3) abort();
 }
 
 static void op_set(Reader *r, Slot *s, int integer) {
@@ -462,6 +464,50 @@ static void op_misc(Reader *r, Slot *s) {
     end(s, st);
 }
 
+/* Model Exchange (an FMU with MODEL_HAS_ME; op_instantiate's flag 1 makes an ME instance): every ME function with
+ * sizes 0..4, NULL arrays and arguments, any state values. */
+static void op_model_exchange(Reader *r, Slot *s) {
+#if MODEL_HAS_ME
+    uint8_t sel = u8(r);
+    size_t n = u8(r) % 5, k;
+    const int null_arg = (sel & 0x80) != 0;
+    fmi2Real x[4] = {0.0, 0.0, 0.0, 0.0};
+    fmi2EventInfo info;
+    fmi2Boolean b1 = fmi2False, b2 = fmi2False;
+    fmi2Status st;
+    for (k = 0; k < n; k++) x[k] = pick_value(r, NULL);
+    switch (sel % 10) {
+    case 0: begin(s, "fmi2SetTime"); st = fmi2SetTime(s->c, pick_value(r, NULL)); break;
+    case 1: begin(s, "fmi2SetContinuousStates"); st = fmi2SetContinuousStates(s->c, null_arg ? NULL : x, n); break;
+    case 2: begin(s, "fmi2GetDerivatives"); st = fmi2GetDerivatives(s->c, null_arg ? NULL : x, n); break;
+    case 3: begin(s, "fmi2GetEventIndicators"); st = fmi2GetEventIndicators(s->c, null_arg ? NULL : x, n); break;
+    case 4: begin(s, "fmi2GetContinuousStates"); st = fmi2GetContinuousStates(s->c, null_arg ? NULL : x, n); break;
+    case 5:
+        begin(s, "fmi2GetNominalsOfContinuousStates");
+        st = fmi2GetNominalsOfContinuousStates(s->c, null_arg ? NULL : x, n);
+        break;
+    case 6: begin(s, "fmi2EnterEventMode"); st = fmi2EnterEventMode(s->c); break;
+    case 7: begin(s, "fmi2NewDiscreteStates"); st = fmi2NewDiscreteStates(s->c, null_arg ? NULL : &info); break;
+    case 8: begin(s, "fmi2EnterContinuousTimeMode"); st = fmi2EnterContinuousTimeMode(s->c); break;
+    default:
+        begin(s, "fmi2CompletedIntegratorStep");
+        st = fmi2CompletedIntegratorStep(s->c, fmi2True, null_arg ? NULL : &b1, &b2);
+        break;
+    }
+    end(s, st);
+    if (st == fmi2OK && (sel % 10 == 2 || sel % 10 == 3))
+        for (k = 0; k < n; k++)
+            if (!isfinite(x[k])) {
+                fprintf(stderr, "fuzz_fmi: %s returned fmi2OK with a non-finite value\n",
+                        sel % 10 == 2 ? "fmi2GetDerivatives" : "fmi2GetEventIndicators");
+                abort();
+            }
+#else
+    (void)r;
+    (void)s;
+#endif
+}
+
 /* Every function with a NULL component: fmi2Error, nothing else. */
 static void op_null_component(Reader *r) {
     fmi2ValueReference vr = pick_vr(r);
@@ -550,6 +596,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             if (st == fmi2OK) ss->time = o->time;
             break;
         }
+        case 28: if (MODEL_HAS_ME) op_model_exchange(&r, s); else op_do_step(&w, &r, s); break;
         default: op_do_step(&w, &r, s); break;
         }
     }

@@ -13,7 +13,8 @@
  * Besides the sanitizers, the target aborts when a rule of this project is broken:
  *   - a non-OK status from an instance with a logger was not logged with that status and the function's name;
  *   - a logged message contains an unescaped '%' or a NULL category;
- *   - fmi3GetFloat64 returned fmi3OK with a NaN or infinite value;
+ *   - fmi3GetFloat64 (or, Model Exchange, fmi3GetContinuousStateDerivatives / fmi3GetEventIndicators) returned
+ *     fmi3OK with a NaN or infinite value;
  *   - after fmi3Error (and before fmi3Reset / fmi3SetFMUState) fmi3DoStep or fmi3SetFloat64 did not fail;
  *   - fmi3DoStep returned fmi3OK with eventHandlingNeeded, terminateSimulation or earlyReturn set, or a
  *     lastSuccessfulTime other than t + h;
@@ -109,6 +110,71 @@ static void op_instantiate(World *w, Reader *r) {
                                        w->has_logger ? &w->log : NULL, w->has_logger ? fuzz_logger : NULL, NULL);
     if ((w->c != NULL) != valid) abort();
     if (w->c == NULL && w->has_logger && !w->log.matched[fmi3Error]) abort();
+}
+
+/* Model Exchange (an FMU with MODEL_HAS_ME): an ME instance (valid name and token, or not), and every ME function
+ * with sizes 0..4, NULL arrays and arguments, any values. */
+static void op_instantiate_me(World *w, Reader *r) {
+    uint8_t how = u8(r);
+    char token[64];
+    const char *name = (how & 1) ? NULL : "fuzz me";
+    snprintf(token, sizeof token, "%s", MODEL_GUID);
+    if (how & 4) token[(how >> 5) % (sizeof MODEL_GUID - 1)] ^= 1;
+    if (w->c != NULL) fmi3FreeInstance(w->c);
+    w->has_logger = !(how & 128);
+    w->errored = 0;
+    w->time = 0.0;
+    begin(w, "fmi3InstantiateModelExchange");
+    w->c = fmi3InstantiateModelExchange(name, token, NULL, fmi3False, (how & 32) ? fmi3True : fmi3False,
+                                        w->has_logger ? &w->log : NULL, w->has_logger ? fuzz_logger : NULL);
+    if ((w->c != NULL) != (MODEL_HAS_ME && !(how & 1) && !(how & 4))) abort();
+    if (w->c == NULL && w->has_logger && !w->log.matched[fmi3Error]) abort();
+}
+
+static void op_model_exchange(World *w, Reader *r) {
+    uint8_t sel = u8(r);
+    size_t n = u8(r) % 5, k, count = 0;
+    const int null_arg = (sel & 0x80) != 0;
+    fmi3Float64 x[4] = {0.0, 0.0, 0.0, 0.0}, t = 0.0;
+    fmi3Boolean b[5];
+    fmi3Status st;
+    for (k = 0; k < n; k++) x[k] = pick_value(r, NULL);
+    switch (sel % 12) {
+    case 0: begin(w, "fmi3SetTime"); st = fmi3SetTime(w->c, pick_value(r, NULL)); break;
+    case 1: begin(w, "fmi3SetContinuousStates"); st = fmi3SetContinuousStates(w->c, null_arg ? NULL : x, n); break;
+    case 2:
+        begin(w, "fmi3GetContinuousStateDerivatives");
+        st = fmi3GetContinuousStateDerivatives(w->c, null_arg ? NULL : x, n);
+        break;
+    case 3: begin(w, "fmi3GetEventIndicators"); st = fmi3GetEventIndicators(w->c, null_arg ? NULL : x, n); break;
+    case 4: begin(w, "fmi3GetContinuousStates"); st = fmi3GetContinuousStates(w->c, null_arg ? NULL : x, n); break;
+    case 5:
+        begin(w, "fmi3GetNominalsOfContinuousStates");
+        st = fmi3GetNominalsOfContinuousStates(w->c, null_arg ? NULL : x, n);
+        break;
+    case 6: begin(w, "fmi3EnterEventMode"); st = fmi3EnterEventMode(w->c); break;
+    case 7:
+        begin(w, "fmi3UpdateDiscreteStates");
+        st = fmi3UpdateDiscreteStates(w->c, null_arg ? NULL : &b[0], &b[1], &b[2], &b[3], &b[4], &t);
+        break;
+    case 8: begin(w, "fmi3EnterContinuousTimeMode"); st = fmi3EnterContinuousTimeMode(w->c); break;
+    case 9:
+        begin(w, "fmi3CompletedIntegratorStep");
+        st = fmi3CompletedIntegratorStep(w->c, fmi3True, null_arg ? NULL : &b[0], &b[1]);
+        break;
+    case 10:
+        begin(w, "fmi3GetNumberOfContinuousStates");
+        st = fmi3GetNumberOfContinuousStates(w->c, null_arg ? NULL : &count);
+        break;
+    default:
+        begin(w, "fmi3GetNumberOfEventIndicators");
+        st = fmi3GetNumberOfEventIndicators(w->c, null_arg ? NULL : &count);
+        break;
+    }
+    end(w, st);
+    if (st == fmi3OK && (sel % 12 == 2 || sel % 12 == 3))
+        for (k = 0; k < n; k++)
+            if (!isfinite(x[k])) abort(); /* an OK derivative or indicator is finite */
 }
 
 static void op_values(World *w, Reader *r, int set, int integer) {
@@ -304,6 +370,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             break;
         }
         case 16: begin(&w, "fmi3EnterEventMode"); end(&w, fmi3EnterEventMode(w.c)); break;
+        case 17: if (MODEL_HAS_ME) op_instantiate_me(&w, &r); else op_do_step(&w, &r); break;
+        case 18: if (MODEL_HAS_ME) op_model_exchange(&w, &r); else op_do_step(&w, &r); break;
         default: op_do_step(&w, &r); break;
         }
     }

@@ -10,8 +10,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 INST, FREE, SETUP, ENTER, EXIT, TERM, RESET = 0, 1, 2, 3, 4, 5, 6
-SET_R, SET_I, GET_R, GET_I, BOOLSTR, STEP, STATE, DESER, STATUS, MISC, START, OTHER_STATE, NULLC = (
-    7, 9, 10, 12, 13, 14, 18, 22, 24, 25, 26, 27, 31)
+SET_R, SET_I, GET_R, GET_I, BOOLSTR, STEP, STATE, DESER, STATUS, MISC, START, OTHER_STATE, ME, NULLC = (
+    7, 9, 10, 12, 13, 14, 18, 22, 24, 25, 26, 27, 28, 31)
+ME_MODELS = ("hydraulic_axis",)  # the models with Model Exchange: op 28 runs their ME functions
 V_START, V_SCALED, V_NAN, V_ZERO, V_MAX = 13, 18, 4, 0, 7   # pick_value selectors
 H_1MS, H_1US, H_10MS, H_1S, H_ZERO = 3, 0, 6, 8, 9          # pick_step selectors
 T_NOW, T_OFF = 3, 0                                          # communication point selectors
@@ -48,7 +49,12 @@ def seeds(model):
     loop = []
     for k in range(8):
         loop += set_real([(0, V_SCALED, (k * 37) % 256)]) + step(1)
-    return {
+    me = {}
+    if model in ME_MODELS:  # an ME instance: event mode, continuous-time mode, states, derivatives, an event
+        me["model_exchange"] = (inst(flags=1) + [START] + [ME, 7, 0] + [ME, 8, 0] + [ME, 0, 0, V_SCALED, 5]
+                                + [ME, 1, 3, V_START, V_SCALED, 9, V_ZERO] + [ME, 2, 3] + [ME, 3, 2] + [ME, 9, 0]
+                                + [ME, 6, 0] + [ME, 7, 0] + [ME, 4, 3] + [ME, 5, 3] + [STATE, 0, 0] + [ME, 2, 4])
+    return me | {
         "basic": inst() + [START] + loop + get_real(outputs),
         "states": inst() + [START] + step(3) + [STATE, 0, 0] + [STATE, 3, 0, 0] + step(3)
         + [DESER, 0, 1, 0] + [STATE, 1, 1] + step(3) + get_real(outputs) + [STATE, 2, 1],
