@@ -53,7 +53,7 @@ COST = {
     "test_fmi3_robustness.py::test_fmi3_robustness_valgrind*": 10, "test_fmi3_robustness.py::test_fuzz_fmi3*": 8,
     "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 8, "test_design_robustness.py::test_fuzz_design*": 8,
     "test_bad_input.py::test_missing_fmu_is_rebuilt_with_a_note": 15, "test_design_oracle.py": 10,
-    "test_plant_me.py": 4,
+    "test_plant_me.py": 4, "test_linearize.py": 5,
 }
 
 

@@ -1,6 +1,7 @@
 """Command line of the harness (`fsmc-harness ...` or `python -m harness ...`): validate, run, sweep, accept,
 crosscheck (harness/cli/paper.py); design, run-design (harness/cli/design.py); study (harness/cli/study.py); list,
-schema, quotes, digitized import, bench (harness/cli/tools.py); build (harness/cli/build.py).
+schema, quotes, digitized import, bench (harness/cli/tools.py); build (harness/cli/build.py); linearize
+(harness/cli/linearize.py).
 
 Exit codes: 0 success; 1 an acceptance check failed or an FMU failed mid-run; 2 bad input (scenario file,
 parameter set, variable name, value, option, unreadable FMU), reported as one line naming what was wrong.
@@ -19,7 +20,7 @@ import sys
 from pathlib import Path
 
 from harness import paths
-from harness.cli import build, design, paper, study, tools
+from harness.cli import build, design, linearize, paper, study, tools
 from harness.cli.common import Parser, positive_int
 from harness.errors import HarnessError, InputError
 
@@ -34,6 +35,7 @@ def build_parser(prog: str = "fsmc-harness") -> argparse.ArgumentParser:
     design.add_run_parser(sub)
     study.add_parser(sub, positive_int)
     build.add_parser(sub)
+    linearize.add_parser(sub)
     return parser
 
 
