@@ -111,13 +111,34 @@ def test_bad_input_is_one_line_and_nothing_written(tmp_path: Path, capsys, optio
     assert not out.exists()
 
 
-def test_an_fmu_without_model_exchange_is_refused(tmp_path: Path, capsys) -> None:
-    """The controller FMU (Co-Simulation only, no --state-start): nothing to linearize; with --state-start: not
-    yet supported."""
+def test_co_simulation_only_fmu_from_short_simulations(tmp_path: Path, capsys) -> None:
+    """A Co-Simulation-only FMU whose states are set by parameters: the two-mass drive's plant FMU (x(0) = x0, an
+    exact discretization inside), from 1 ms simulations: A and B of designs/two_mass_drive.toml within 1e-12 of
+    their largest entry (measured: 8.2e-13 absolute on entries up to 384.6, from logm)."""
+    out = tmp_path / "drive.toml"
+    states = ",".join(f"x[{i}]" for i in range(1, 5))
+    setters = ",".join(f"x[{i}]=x0[{i}]" for i in range(1, 5))
+    assert main(["linearize", str(DIST / "two_mass_drive_plant.fmu"), "--states", states, "--inputs", "u[1]",
+                 "--state-start", setters, "--out", str(out)]) == 0
+    found = tomllib.loads(out.read_text())["plant"]
+    design = tomllib.loads((Path(__file__).parent.parent / "designs" / "two_mass_drive.toml").read_text())["plant"]
+    for key in ("A", "B"):
+        exact = np.array(design[key])
+        assert np.abs(np.array(found[key]) - exact).max() <= 1e-12 * np.abs(exact).max(), key
+    assert "short simulations of 0.001 s" in out.read_text()
+
+
+def test_an_fmu_without_model_exchange_or_settable_states_is_refused(tmp_path: Path, capsys) -> None:
+    """The controller FMU (Co-Simulation only): without --state-start nothing to linearize; a state that
+    --state-start does not set, or sets through an unknown variable, is refused."""
     out = tmp_path / "plant.toml"
-    assert main(["linearize", str(DIST / "fsmc.fmu"), "--states", "x", "--inputs", "u", "--out", str(out)]) == 2
+    fsmc = str(DIST / "fsmc.fmu")
+    assert main(["linearize", fsmc, "--states", "u", "--inputs", "x", "--out", str(out)]) == 2
     assert "no Model Exchange interface" in capsys.readouterr().err
-    assert main(["linearize", str(DIST / "fsmc.fmu"), "--states", "x", "--inputs", "u", "--state-start", "x=x0",
-                 "--out", str(out)]) == 2
-    assert "not yet supported" in capsys.readouterr().err
+    assert main(["linearize", fsmc, "--states", "u,s", "--inputs", "x", "--state-start", "u=c1", "--out",
+                 str(out)]) == 2
+    assert "--states s: not settable" in capsys.readouterr().err
+    assert main(["linearize", fsmc, "--states", "u", "--inputs", "x", "--state-start", "u=nothing", "--out",
+                 str(out)]) == 2
+    assert "nothing is not a Real parameter or input" in capsys.readouterr().err
     assert not out.exists()

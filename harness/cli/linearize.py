@@ -1,7 +1,7 @@
 """The `linearize` command: a plant FMU's A and B about an operating point, written as a design-file skeleton.
 
     fsmc-harness linearize PLANT.fmu --states a,b,c --inputs u [--at NAME=VALUE ...] [--vary NAME=LOW..HIGH ...]
-                           [--out FILE]
+                           [--state-start a=a0,...] [--out FILE]
 
 The work is harness/design/linearize.py (the FMU, the differences, the matching check of --vary) and
 harness/design/skeleton.py (the file); this module reads the options and writes the file. Bad input: one line,
@@ -86,8 +86,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="a parameter's range: re-linearize at the box's vertices and fill [bounds] delta, epsilon "
                         "by the matching check (repeatable)")
     p.add_argument("--state-start", action="append", default=None, metavar="A=A0,...",
-                   help="Co-Simulation-only FMU: the start values or parameters that set its states (not yet "
-                        "supported)")
+                   help="Co-Simulation-only FMU (FMI 2.0): the parameter or input that sets each state, e.g. "
+                        "x[1]=x0[1],x[2]=x0[2] (linearized from 1 ms simulations; repeatable)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="write the skeleton here (default: standard output, the entry table on standard error)")
     p.set_defaults(func=cmd_linearize)

@@ -14,7 +14,17 @@ difference (the hydraulic axis's orifice at u = 0 with p_L != 0). `--vary NAME=L
 of harness/design/uncertainty.py on those matrices: the smallest delta and epsilon that (3) accepts, and the part
 of the variation that is not matched.
 
-Co-Simulation-only FMUs (`--state-start`) are not supported yet: one line, exit 2.
+From a Co-Simulation-only FMU (FMI 2.0) whose states are set through parameters or inputs (`--state-start
+x=x0,...`): from short simulations. Each evaluation starts the FMU at the perturbed state and input and takes one
+step of HORIZON seconds; the same central differences give the sensitivities Phi_x = dx(T)/dx(0) and Phi_u =
+dx(T)/du of the flow map, and
+
+    A = logm(Phi_x) / T,   B = Gamma^-1 Phi_u,   Gamma = integral_0^T e^(A s) ds
+
+which is exact (to rounding and the FMU's own integration error) for a linear time-invariant plant and, for a
+nonlinear one, the linearization along the trajectory's first T seconds: its error is of order T times how fast
+the Jacobian changes along it (none at an equilibrium). The error estimates are the Richardson estimates of Phi
+divided by T.
 """
 from __future__ import annotations
 
@@ -37,6 +47,8 @@ TOLERANCE = 1e-3
 #: A kink is reported when the one-sided slopes differ by more than this, relative to the entry (or the largest
 #: entry of its column).
 KINK = 1e-5
+#: Length of the short simulations of a Co-Simulation-only FMU [s].
+HORIZON = 1e-3
 #: At most this many --vary parameters (2^8 = 256 vertices, each one instantiation and one linearization).
 MAX_VARY = 8
 
@@ -136,12 +148,10 @@ class Problem:
         self.label = str(request.fmu)
         self.description = _read_description(request.fmu)
         self.vars = variables(self.description)
-        if self.description.modelExchange is None:
-            if request.state_start:
-                raise InputError(f"{self.label}: a Co-Simulation-only FMU with --state-start: not yet supported "
-                                 "(linearize needs a Model Exchange FMU)")
-            raise InputError(f"{self.label}: the FMU has no Model Exchange interface and no --state-start names "
-                             "settable states: there is nothing to linearize")
+        self.cs = self.description.modelExchange is None
+        if self.cs:
+            self._check_co_simulation()
+            return
         if request.state_start:
             raise InputError("--state-start: only for a Co-Simulation-only FMU; this FMU has Model Exchange")
         pairs = continuous_states(self.description)
@@ -191,6 +201,108 @@ class Problem:
                 raise InputError(f"--vary {name}: not a Real parameter of {self.label}")
             _check_bounds(var, low, "--vary")
             _check_bounds(var, high, "--vary")
+
+    def _check_co_simulation(self) -> None:
+        """The checks of a Co-Simulation-only FMU: every state an output set through --state-start."""
+        request = self.request
+        if not request.state_start:
+            raise InputError(f"{self.label}: the FMU has no Model Exchange interface and no --state-start names "
+                             "settable states: there is nothing to linearize")
+        if not self.description.fmiVersion.startswith("2"):
+            raise InputError(f"{self.label}: linearizing a Co-Simulation-only FMI {self.description.fmiVersion} FMU "
+                             "is not yet supported (FMI 2.0 only)")
+        if self.description.coSimulation.canHandleVariableCommunicationStepSize is False:
+            raise InputError(f"{self.label}: the FMU cannot take a step of {HORIZON} s")
+        for name in request.states:
+            var = self.vars.get(name)
+            if var is None:
+                raise InputError(f"--states {name}: not a Real variable of {self.label}")
+            setter = request.state_start.get(name)
+            if setter is None:
+                raise InputError(f"--states {name}: not settable (name the parameter or input that sets it in "
+                                 f"--state-start {name}=...)")
+            target = self.vars.get(setter)
+            if target is None or target.causality not in ("parameter", "input"):
+                raise InputError(f"--state-start {name}={setter}: {setter} is not a Real parameter or input of "
+                                 f"{self.label}")
+        for name in request.state_start:
+            if name not in request.states:
+                raise InputError(f"--state-start {name}: not one of --states")
+        if len(set(request.states)) != len(request.states):
+            raise InputError(f"--states {','.join(request.states)}: a state is named twice")
+        self.all_inputs = [v.name for v in self.vars.values() if v.causality == "input"]
+        for name in request.inputs:
+            if name not in self.all_inputs:
+                raise InputError(f"--inputs {name}: not a Real input of {self.label} (its inputs: "
+                                 f"{', '.join(self.all_inputs) or 'none'})")
+        if not request.inputs:
+            raise InputError("--inputs: name at least one input")
+        self.parameters, self.state_at = {}, {}
+        self.input_at = {name: self.vars[name].start or 0.0 for name in self.all_inputs}
+        for name, value in request.at.items():
+            var = self.vars.get(name)
+            if var is None:
+                raise InputError(f"--at {name}: not a Real variable of {self.label}")
+            if name in request.states:
+                target = self.vars[request.state_start[name]]
+                _check_bounds(target, value, f"--at {name} (through {target.name}):")
+                self.state_at[name] = value
+                continue
+            _check_bounds(var, value, "--at")
+            if var.causality == "input":
+                self.input_at[name] = value
+            elif var.causality == "parameter":
+                self.parameters[name] = value
+            else:
+                raise InputError(f"--at {name}: a {var.causality}, not a state, input or parameter of {self.label}")
+        if request.vary:
+            raise InputError("--vary with a Co-Simulation-only FMU: not yet supported")
+
+    def linearize_cs(self) -> Linearization:
+        """A, B of a Co-Simulation-only FMU from short simulations (the module's docstring)."""
+        from scipy.linalg import expm, logm
+
+        from harness.simulation.me_plant import CSPlant
+
+        request, states, inputs = self.request, self.request.states, self.request.inputs
+        plant = CSPlant(request.fmu, self.description, self.label)
+        try:
+            setters = [request.state_start[s] for s in states]
+            starts = {request.state_start[s]: self.vars[request.state_start[s]].start or 0.0 for s in states}
+            base = {**self.parameters, **starts, **self.input_at}
+            for name, value in self.state_at.items():
+                base[request.state_start[name]] = value
+            x_op = plant.initial(base, states)
+            for setter, value in zip(setters, x_op):
+                base[setter] = float(value)
+
+            def flow(changes: dict[str, float]) -> np.ndarray:
+                return plant.flow({**base, **changes}, states, HORIZON)
+
+            f0 = flow({})
+            cols_x = [_richardson(lambda d, k=k: flow({setters[k]: base[setters[k]] + d}), f0,
+                                  STEP * max(abs(x_op[k]), self.nominal(states[k]))) for k in range(len(states))]
+            cols_u = [_richardson(lambda d, u=u: flow({u: base[u] + d}), f0,
+                                  STEP * max(abs(base[u]), self.nominal(u))) for u in inputs]
+        finally:
+            plant.close()
+        n, m = len(states), len(inputs)
+        phi_x = np.column_stack([c[0] for c in cols_x])
+        phi_u = np.column_stack([c[0] for c in cols_u])
+        a = np.real(logm(phi_x)) / HORIZON
+        block = np.zeros((2 * n, 2 * n))
+        block[:n, :n], block[:n, n:] = a * HORIZON, np.eye(n) * HORIZON
+        gamma = expm(block)[:n, n:]
+        b = np.linalg.solve(gamma, phi_u)
+        lin = Linearization(A=a, B=b, A_error=np.column_stack([c[1] for c in cols_x]) / HORIZON,
+                            B_error=np.column_stack([c[1] for c in cols_u]) / HORIZON,
+                            A_kink=np.column_stack([c[2] for c in cols_x]) / HORIZON,
+                            B_kink=np.column_stack([c[2] for c in cols_u]) / HORIZON,
+                            method=f"short simulations of {HORIZON:g} s from perturbed states and inputs (central "
+                                   "differences, Richardson), A = logm(Phi_x)/T, B = Gamma^-1 Phi_u",
+                            x_op=np.asarray(x_op, dtype=float), u_op=np.array([base[u] for u in inputs]))
+        self._check_smooth(lin)
+        return lin
 
     def nominal(self, name: str) -> float:
         """The scale of a variable's step: its nominal attribute, else 1."""
@@ -296,7 +408,7 @@ class _Sampled(UncertainModel):
 def linearize(request: Request) -> Result:
     """The whole command: checks, the nominal linearization, and the vertices of --vary."""
     problem = Problem(request)
-    nominal = problem.linearize(problem.parameters)
+    nominal = problem.linearize_cs() if problem.cs else problem.linearize(problem.parameters)
     matching = None
     if request.vary:
         names = list(request.vary)

@@ -139,3 +139,60 @@ class MEPlant:
                 pass
             self.fmu = None
         shutil.rmtree(self._tmp, ignore_errors=True)
+
+
+class CSPlant:
+    """x(T) of a Co-Simulation FMU (FMI 2.0) from states set through parameters or inputs, over one short
+    communication step of length T with the inputs held: each evaluation resets the instance, sets the parameters,
+    the state-setting variables and the inputs in Initialization Mode, and takes one fmi2DoStep."""
+
+    def __init__(self, path: Path, description: Any, label: str) -> None:
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+
+        self.label = label
+        self.vars = variables(description)
+        self._tmp = tempfile.mkdtemp(prefix="fsmc_linearize_")
+        self.fmu = None
+        try:
+            self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path), unzipdir=self._tmp),
+                                 modelIdentifier=description.coSimulation.modelIdentifier, instanceName="linearize")
+            self.fmu.instantiate()
+        except Exception as exc:
+            self.close()
+            raise InputError(f"{label}: the FMU cannot be instantiated for Co-Simulation: {exc}") from None
+
+    def flow(self, values: dict[str, float], outputs: list[str], horizon: float) -> np.ndarray:
+        """The outputs after one step of `horizon` from the initialization with these values (by name)."""
+        try:
+            self.fmu.reset()
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+            self.fmu.setReal([self.vars[k].vr for k in values], [float(v) for v in values.values()])
+            self.fmu.exitInitializationMode()
+            self.fmu.doStep(0.0, horizon)
+            return np.array(self.fmu.getReal([self.vars[k].vr for k in outputs]))
+        except Exception as exc:
+            raise InputError(f"{self.label}: the FMU failed a step of {horizon} s from {values}: {exc}") from None
+
+    def initial(self, values: dict[str, float], outputs: list[str]) -> np.ndarray:
+        """The outputs after initialization with these values, before any step."""
+        try:
+            self.fmu.reset()
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+            self.fmu.setReal([self.vars[k].vr for k in values], [float(v) for v in values.values()])
+            self.fmu.exitInitializationMode()
+            return np.array(self.fmu.getReal([self.vars[k].vr for k in outputs]))
+        except Exception as exc:
+            raise InputError(f"{self.label}: the FMU refused its initialization with {values}: {exc}") from None
+
+    def close(self) -> None:
+        """Free the instance, remove the unpacked FMU."""
+        if self.fmu is not None:
+            try:
+                self.fmu.freeInstance()
+            except Exception:
+                pass
+            self.fmu = None
+        shutil.rmtree(self._tmp, ignore_errors=True)
