@@ -87,6 +87,22 @@ def test_end_stops_are_state_events(fmi: int) -> None:
     assert np.abs(me["x"] - cs["x"]).max() <= 2e-5
 
 
+def test_release_from_a_balanced_rest() -> None:
+    """x0 = 0 with no load: the piston rests on the lower stop with the net force exactly 0 (the indicator must not
+    sit at 0, where no crossing can be seen); 1 V from t = 0.05 s lifts it off. ME and CS both leave the stop and
+    agree within 5e-5 m at 0.2 s (measured 3.3e-5 m: the CS integrator's long substeps at rest delay its
+    release)."""
+    table = np.array([(0.0, 0.0, 0.0), (0.05, 0.0, 0.0), (0.05, 1.0, 0.0), (0.2, 1.0, 0.0)], dtype=DTYPE)
+    results = []
+    for fmi_type in ("ModelExchange", "CoSimulation"):
+        extra = dict(solver="CVode", relative_tolerance=1e-8) if fmi_type == "ModelExchange" else {}
+        results.append(on_grid(simulate_fmu(str(FMUS[2]), fmi_type=fmi_type, stop_time=0.2, output_interval=1e-3,
+                                            input=table, output=["x"], start_values={"x0": 0.0}, **extra), 0.2))
+    me, cs = results
+    assert np.all(me["x"][me["time"] <= 0.05] == 0.0)
+    assert me["x"][-1] > 0.18 and abs(me["x"][-1] - cs["x"][-1]) <= 5e-5
+
+
 # ------------------------------------------------------------------------------------------------ linearization
 
 

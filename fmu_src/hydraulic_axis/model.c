@@ -57,6 +57,11 @@ static const double ATOL[3] = {1e-12 /* x [m] */, 3e-9 /* v [m/s] */, 1e-1 /* p_
 /* The spool's absolute tolerances: 1e-9 of the full opening, and 1e-9 full openings per 1/valve_wn */
 #define ATOL_SPOOL 1e-9
 #define N_STATES_MAX 5
+/* Offsets of the end-stop event indicators (Model Exchange): 1e-12 m (the integrator's absolute tolerance on x)
+ * and 1e-9 N (a release 1e-16 s late at the pressure's rate of rise on a stop): they keep an indicator off zero
+ * where an importer could not see it change sign. */
+#define Z_X 1e-12
+#define Z_F 1e-9
 #ifndef MAX_SUBSTEPS /* work limit of one communication step; the fuzz build lowers it to keep each input fast */
 #define MAX_SUBSTEPS 100000000L
 #endif
@@ -273,9 +278,12 @@ void model_calculate_outputs(ModelData *data) {
     y[4] = data->internal[S_spool_v];
     derivatives(&k, contact, 0, y, dy);
     R(dp_L) = dy[2];
-    /* the end stops' event indicators: the distance to the stop while free, the net force at rest on a stop */
-    R(z_lower) = contact == -1 ? -net_force(&k, R(x), 0.0, R(p_L)) : R(x);
-    R(z_upper) = contact == 1 ? net_force(&k, R(x), 0.0, R(p_L)) : k.stroke - R(x);
+    /* the end stops' event indicators: positive while nothing happens, an event when one turns <= 0 (FMI's
+     * domains z > 0 and z <= 0). Free: the distance to the stop (+ Z_X, so that it is strictly positive on the
+     * stop right after a release); on a stop: the net force at rest away from it (- Z_F, so that it is strictly
+     * negative at rest with the force exactly balanced, and the release is the crossing into z > 0). */
+    R(z_lower) = contact == -1 ? net_force(&k, R(x), 0.0, R(p_L)) - Z_F : R(x) + Z_X;
+    R(z_upper) = contact == 1 ? -net_force(&k, R(x), 0.0, R(p_L)) - Z_F : k.stroke - R(x) + Z_X;
 }
 
 int model_validate(const ModelData *data, char msg[MODEL_MSG_LEN]) {

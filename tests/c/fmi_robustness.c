@@ -2493,7 +2493,8 @@ static void test_model_exchange(const Ctx *X) {
         x[0] = -1e-6; x[1] = -0.1; x[2] = 0.0;
         a->SetContinuousStates(I.c, x, 3);
         expect(&I, a->GetEventIndicators(I.c, z, 2), fmi2OK, "fmi2GetEventIndicators", NULL, "indicators");
-        CHECK(z[0] == -1e-6 && z[1] == 0.442 + 1e-6, "indicators past the stop %g %g", z[0], z[1]);
+        CHECK(fabs(z[0] + 1e-6) < 1e-11 && fabs(z[1] - 0.442 - 1e-6) < 1e-11, "indicators past the stop %g %g", z[0],
+              z[1]);
         expect(&I, a->GetFMUstate(I.c, &state), fmi2OK, "fmi2GetFMUstate", NULL, "ME state");
         expect(&I, a->EnterEventMode(I.c), fmi2OK, "fmi2EnterEventMode", NULL, "event mode");
         expect(&I, a->NewDiscreteStates(I.c, &info), fmi2OK, "fmi2NewDiscreteStates", NULL, "the landing");
@@ -2502,7 +2503,7 @@ static void test_model_exchange(const Ctx *X) {
         a->GetContinuousStates(I.c, x, 3);
         a->GetDerivatives(I.c, dx, 3);
         a->GetEventIndicators(I.c, z, 2);
-        CHECK(x[0] == 0.0 && x[1] == 0.0 && dx[0] == 0.0 && dx[1] == 0.0 && z[0] == 0.0,
+        CHECK(x[0] == 0.0 && x[1] == 0.0 && dx[0] == 0.0 && dx[1] == 0.0 && z[0] < 0.0 && z[0] > -1e-8,
               "on the stop: x %g v %g dx %g dv %g z %g", x[0], x[1], dx[0], dx[1], z[0]);
         /* a state of the ME instance restores it (and not into a Co-Simulation instance) */
         expect(&I, a->SetFMUstate(I.c, state), fmi2OK, "fmi2SetFMUstate", NULL, "restore the ME state");
