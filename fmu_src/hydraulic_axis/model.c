@@ -268,16 +268,21 @@ void model_event_update(ModelData *data, int *states_changed) {
 void model_calculate_outputs(ModelData *data) {
     const Coefficients k = coefficients(data);
     const int contact = stored_contact(data);
-    double y[N_STATES_MAX], dy[N_STATES_MAX];
+    double y[N_STATES_MAX];
     R(a) = contact ? 0.0 : net_force(&k, R(x), R(v), R(p_L)) / k.mass;
     if (k.n == 3) R(x_spool) = k.spool_command; /* ideal valve: the spool is where u puts it */
     y[0] = R(x);
     y[1] = R(v);
     y[2] = R(p_L);
-    y[3] = R(x_spool); /* the spool stage's states (read by derivatives() only when valve_wn > 0) */
-    y[4] = data->internal[S_spool_v];
-    derivatives(&k, contact, 0, y, dy);
-    R(dp_L) = dy[2];
+    y[3] = R(x_spool); /* the spool's opening (used only when valve_wn > 0) */
+    /* (30): dp_L/dt, the pressure row of derivatives(), the same operations (the force row, which costs an exp,
+     * is a's; derivatives() itself is not called here, to keep the communication step's cost) */
+    {
+        const double spool_sign = (y[3] > 0) - (y[3] < 0);
+        const double flow = k.n == 3 ? k.q_gain * orifice_root(&k, k.supply - k.u_sign * y[2])
+                                     : k.q_spool * y[3] * orifice_root(&k, k.supply - spool_sign * y[2]);
+        R(dp_L) = k.k_pressure * (flow - k.area * (contact ? 0.0 : y[1]) - k.leakage * y[2]);
+    }
     /* the end stops' event indicators: positive while nothing happens, an event when one turns <= 0 (FMI's
      * domains z > 0 and z <= 0). Free: the distance to the stop (+ Z_X, so that it is strictly positive on the
      * stop right after a release); on a stop: the net force at rest away from it (- Z_F, so that it is strictly
