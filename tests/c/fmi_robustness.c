@@ -2483,6 +2483,15 @@ static void test_model_exchange(const Ctx *X) {
                       fabs(dx[2] - want[2]) <= 1e-12 * fabs(want[2]),
                   "derivatives at point %lu: %.17g %.17g %.17g, the equations give %.17g %.17g %.17g",
                   (unsigned long)k, dx[0], dx[1], dx[2], want[0], want[1], want[2]);
+            { /* the derivative variables of the model description: v, a (within an ulp: /M vs *1/M) and dp_L */
+                double dv[3];
+                const fmi2ValueReference der_vr[3] = {vr_of(X->fmu.model, "v"), vr_of(X->fmu.model, "a"),
+                                                      vr_of(X->fmu.model, "dp_L")};
+                CHECK(a->GetReal(I.c, der_vr, 3, dv) == fmi2OK && dv[0] == dx[0] && dv[2] == dx[2] &&
+                          fabs(dv[1] - dx[1]) <= 4e-16 * fabs(dx[1]),
+                      "GetReal(v, a, dp_L) = %.17g %.17g %.17g, GetDerivatives %.17g %.17g %.17g", dv[0], dv[1],
+                      dv[2], dx[0], dx[1], dx[2]);
+            }
             expect(&I, a->CompletedIntegratorStep(I.c, fmi2True, &enter_event, &terminate), fmi2OK,
                    "fmi2CompletedIntegratorStep", NULL, "completed step");
             CHECK(!enter_event && !terminate, "CompletedIntegratorStep asks for an event or termination");
