@@ -63,6 +63,8 @@ def test_skeleton_at_rest_reports_the_orifice_kink_and_becomes_a_design(tmp_path
     a, _ = jacobian_of_the_equations(0.144, 0.0, G * 0.144 / AREA, 0.0)
     assert_jacobian(np.array(tomllib.loads(text)["plant"]["A"]), a)
     assert "#   states x = 0.144 m, v = 0.0 m/s, p_L = 11076.923076923076 Pa" in text
+    point = tomllib.loads(text)["operating_point"]  # the design file's table: the design is about this point
+    assert point["x"] == [0.144, 0.0, 11076.923076923076] and point["u"] == [0.0]
     assert main(["design", str(out)]) == 2
     assert "[sliding.poles" in capsys.readouterr().err
     filled = (text.replace('["FILL IN: 2 poles of the sliding motion, in the open left half plane"]', "[-10.0, -10.0]")

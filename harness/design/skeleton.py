@@ -1,8 +1,8 @@
 """The design-file skeleton that `fsmc-harness linearize` writes, and its per-entry report.
 
 The skeleton has [design] (name from the FMU, placeholders for the description and the source), [plant] A, B and
-the names and units of the states and inputs from the FMU, the operating point as a comment (the design-file
-format has no [operating_point] table yet), and [sliding], [bounds], [switching], [fuzzy], [limits] with
+the names and units of the states and inputs from the FMU, the operating point as an [operating_point] table
+(x, u: the controller then works on the deviations from it) and as a comment naming each value, and [sliding], [bounds], [switching], [fuzzy], [limits] with
 placeholder strings where numbers belong, which the schema refuses (one line naming the key) until they are
 filled. With --vary, [bounds] delta and epsilon are the smallest that the matching check accepts and the
 unmatched part of the variation is a comment.
@@ -62,8 +62,7 @@ def render(result: Result, model_name: str) -> str:
     lines = [
         f"# Written by `{command_line(result)}`.",
         f"# [plant] A, B: the FMU's dx/dt = f(x, u) linearized about the operating point below ({lin.method}).",
-        "# Operating point (a comment: the design-file format has no [operating_point] table yet; the design is about",
-        "# the deviations from it):",
+        "# Operating point (the [operating_point] table at the end; the design is about the deviations from it):",
         f"#   states {op_states}",
         f"#   inputs {op_inputs}",
     ]
@@ -118,6 +117,10 @@ def render(result: Result, model_name: str) -> str:
         "",
         "[limits]",
         f"u_max = {_placeholder(f'{m} saturation levels > 0')}",
+        "",
+        "[operating_point]",
+        f"x = {json.dumps([float(v) for v in lin.x_op])}",
+        f"u = {json.dumps([float(v) for v in lin.u_op])}",
         "",
     ]
     return "\n".join(lines)
