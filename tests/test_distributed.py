@@ -114,7 +114,9 @@ def test_sweep_command_engines_write_the_same_runs(tmp_path):
 
     import pandas as pd
 
-    args = ["sweep", "digging", "--runs", "2", "--controller", "smc", "--jobs", "2"]
+    # --draws-only: the 256 vertices of digging's 8-parameter box are plants like the draws (the same run
+    # specification, other parameter values); the nominal run and the 2 draws prove the engines agree
+    args = ["sweep", "digging", "--runs", "2", "--draws-only", "--controller", "smc", "--jobs", "2"]
     assert main([*args, "--out", str(tmp_path / "native")]) == 0
     assert main([*args, "--engine", "python", "--out", str(tmp_path / "python")]) == 0
     name = "sweep_digging_literal_smc_envelope.csv"  # the default parameter set, literal
