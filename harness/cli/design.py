@@ -65,18 +65,11 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _overrides(items: list[str], controller: str) -> dict[str, float | int]:
+    from harness.inputs.assignments import assignment  # here: see harness/cli/main.py on --dist
+
     out: dict[str, float | int] = {"fuzzy_mode": 0} if controller == "smc" else {}
     for item in items:
-        name, eq, text = item.partition("=")
-        if not eq or not name.strip():
-            raise InputError(f"--set {item!r}: expected NAME=VALUE")
-        try:
-            value = float(text)
-        except ValueError:
-            raise InputError(f"--set {item!r}: '{text}' is not a number") from None
-        if not np.isfinite(value):
-            raise InputError(f"--set {item!r}: '{text}' is not finite")
-        name = name.strip()
+        name, value = assignment(item)
         if name == "fuzzy_mode" and controller == "smc" and value != 0:
             raise InputError(f"--set {item!r} contradicts --controller smc (fuzzy_mode 0)")
         out[name] = int(value) if name in ("fuzzy_mode", "switching_mode", "tracking_mode") else value

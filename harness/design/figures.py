@@ -8,9 +8,6 @@ units (harness.design.naming):
 """
 from __future__ import annotations
 
-import io
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -22,19 +19,12 @@ import numpy as np  # noqa: E402
 from harness.design import naming  # noqa: E402
 from harness.design.scenario import DesignScenario  # noqa: E402
 from harness.simulation.master import Recording  # noqa: E402
+from harness.output.results import save_figure  # noqa: E402
 
 
 def _save(fig: plt.Figure, path: Path) -> None:
-    """Save a PNG atomically (temporary file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(handle, "wb") as stream:
-        stream.write(buffer.getvalue())
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    """Save a PNG atomically at 100 dpi (harness.output.results.save_figure)."""
+    save_figure(fig, path, dpi=100)
 
 
 def _labels(fig: plt.Figure) -> list[str]:

@@ -20,15 +20,27 @@ def parameters_of(dist: Path = DIST) -> dict[str, dict[str, str]]:
     return out
 
 
+def assignment(item: str, option: str = "--set") -> tuple[str, float]:
+    """One NAME=VALUE of `option` as (NAME, a finite number); one InputError line naming the item otherwise."""
+    name, eq, text = item.partition("=")
+    if not eq or not name.strip():
+        raise InputError(f"{option} {item!r}: expected NAME=VALUE")
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(f"{option} {item!r}: '{text.strip()}' is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{option} {item!r}: '{text.strip()}' is not finite")
+    return name.strip(), value
+
+
 def parse_assignments(items: list[str], dist: Path = DIST) -> tuple[dict[str, float], dict[str, float]]:
     """Turn ["NAME=VALUE", "plant.NAME=VALUE", ...] into (plant start values, controller start values).
     A bare NAME must be a parameter of exactly one of the two FMUs."""
     params = parameters_of(dist)
     chosen: dict[str, dict[str, float]] = {"plant": {}, "controller": {}}
     for item in items:
-        if "=" not in item:
-            raise InputError(f"--set {item!r}: expected NAME=VALUE")
-        name, text = (part.strip() for part in item.split("=", 1))
+        name, value = assignment(item)
         target, _, bare = name.rpartition(".")
         if target and target not in TARGETS:
             raise InputError(f"--set {item!r}: prefix '{target}' must be 'plant' or 'controller'")
@@ -37,12 +49,6 @@ def parse_assignments(items: list[str], dist: Path = DIST) -> tuple[dict[str, fl
             known = ", ".join(f"{t}: {' '.join(sorted(params[t]))}" for t in TARGETS)
             raise InputError(f"--set {item!r}: unknown parameter '{bare}'. Parameters are {known}")
         kind = params[candidates[0]][bare]
-        try:
-            value = float(text)
-        except ValueError:
-            raise InputError(f"--set {item!r}: '{text}' is not a number") from None
-        if not math.isfinite(value):
-            raise InputError(f"--set {item!r}: '{text}' is not finite")
         if kind == "Integer":
             if value != int(value):
                 raise InputError(f"--set {item!r}: {bare} is an Integer")

@@ -44,6 +44,30 @@ def atomic_write(path: Path, write: Callable[[IO[str]], None]) -> None:
         raise
 
 
+def save_figure(fig: object, path: Path, dpi: int) -> None:
+    """Render a matplotlib figure to PNG at `dpi`, close it, and write the bytes atomically (temporary file in the
+    same folder, then rename): a failed render leaves an earlier figure in place."""
+    import io
+
+    import matplotlib.pyplot as plt  # here: the CSV and JSON writers do not need matplotlib
+
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format="png", dpi=dpi)  # type: ignore[attr-defined]
+    finally:
+        plt.close(fig)  # type: ignore[arg-type]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(buffer.getvalue())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 #: Metrics that are +infinity when the event they time never happens within the run, and what that means.
 UNBOUNDED_METRICS = {"settling_time": "never settled", "reaching_time": "never reached"}
 

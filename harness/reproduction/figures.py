@@ -15,9 +15,6 @@ Lines are broken at the reference's steps, where e1 jumps.
 """
 from __future__ import annotations
 
-import io
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -29,19 +26,12 @@ import pandas as pd  # noqa: E402
 
 from harness.analysis.metrics import segments  # noqa: E402
 from harness.analysis.sweep import SweepResult  # noqa: E402
+from harness.output.results import save_figure  # noqa: E402
 
 
 def _save(fig: plt.Figure, path: Path) -> None:
-    """Save a PNG atomically (temporary file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(handle, "wb") as stream:
-        stream.write(buffer.getvalue())
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    """Save a PNG atomically at 110 dpi (harness.output.results.save_figure)."""
+    save_figure(fig, path, dpi=110)
 
 
 def _finish(fig: plt.Figure, axes, ylabels: tuple[str, ...], title: str, path: Path) -> None:
