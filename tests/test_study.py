@@ -9,7 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from harness.analysis import sweep
 from harness.cli.main import main
+from harness.inputs.scenarios import load_scenario
 from harness.study import claim, diagnosis, pareto, rule, run, space
 from harness.study.parts import points_for
 
@@ -102,16 +104,79 @@ def test_study_plants_put_the_extreme_gain_errors_first() -> None:
     assert plants["E"][1] > 0.29 and plants["E"][2] < -0.27
 
 
-def test_study_vertices_are_the_gain_corners() -> None:
-    """--vertices adds the 4 corners of the box in K_v and C_d (the others nominal): b of (29) is proportional to
-    C_d K_v, so E = (1 -+ 0.3)(1 -+ 0.3) - 1, and the nominal plant and the draws come first as before."""
+def _relative(plant: dict) -> tuple[float, float]:
+    """A vertex's (K_v, C_d) relative to the nominal plant's."""
+    nominal = sweep.nominal_parameters(run.VERTEX_PARAMETERS)
+    return plant["params"]["K_v"] / nominal["K_v"], plant["params"]["C_d"] / nominal["C_d"]
+
+
+def test_matched_vertices_are_the_box_cut_by_the_matching_bound() -> None:
+    """The admissible set in (K_v, C_d): the +-30 % box cut by |E| <= epsilon = 0.3 of (3b), E = K_v C_d - 1
+    (relative) by (30). Its 6 vertices: the 2 box corners with E = 1.3 * 0.7 - 1 and the 4 points where
+    K_v C_d = 0.7 and 1.3 cross the box's edges (x = 0.7 / 0.7 = 1.0 and so on); each on the bound or a box corner,
+    each with |E| <= epsilon, counter-clockwise around the nominal plant."""
+    vertices = run.matched_vertices()
+    eps = load_scenario("digging").sweep.variation
+    assert eps == 0.3 and len(vertices) == 6
+    points = [_relative(v) for v in vertices]
+    expected = [(1.3, 1.0), (1.0, 1.3), (0.7, 1.3), (0.7, 1.0), (1.0, 0.7), (1.3, 0.7)]
+    assert np.allclose(points, expected, rtol=0, atol=1e-12)
+    for (x, y), v in zip(points, vertices):
+        assert abs(v["E"]) <= eps + 1e-12
+        assert v["E"] == pytest.approx(x * y - 1.0, abs=1e-12)  # b is proportional to K_v C_d (30)
+        on_bound = abs(abs(v["E"]) - eps) < 1e-12
+        on_corner = all(abs(abs(c - 1.0) - eps) < 1e-12 for c in (x, y))
+        assert on_bound or on_corner
+        assert all(1.0 - eps - 1e-12 <= c <= 1.0 + eps + 1e-12 for c in (x, y))
+    assert sorted(round(v["E"], 12) for v in vertices) == [-0.3, -0.3, -0.09, -0.09, 0.3, 0.3]
+    angles = [np.arctan2(y - 1.0, x - 1.0) % (2 * np.pi) for x, y in points]
+    assert angles == sorted(angles)
+
+
+def test_box_corners_are_the_raw_corners_of_the_box() -> None:
+    """The second judgement: the box's 4 corners, E = (1 -+ 0.3)(1 -+ 0.3) - 1, two of them outside the bound."""
+    corners = run.box_corners()
+    assert np.allclose([_relative(c) for c in corners], [(0.7, 0.7), (1.3, 0.7), (0.7, 1.3), (1.3, 1.3)],
+                       rtol=0, atol=1e-12)
+    assert [round(c["E"], 12) for c in corners] == [round(0.7 * 0.7 - 1, 12), round(1.3 * 0.7 - 1, 12),
+                                                    round(0.7 * 1.3 - 1, 12), round(1.3 * 1.3 - 1, 12)]
+    assert all(set(c["params"]) == {"K_v", "C_d"} for c in corners)
+
+
+def test_study_plants_with_vertices() -> None:
+    """--vertices adds the 6 matched vertices (kind vertex; 2 of them box corners) and the 2 box corners outside
+    the bound (kind box_corner); the nominal plant and the draws come first as before."""
     plants = run.study_plants(2, vertices=True)
-    assert list(plants["kind"]) == ["nominal", "draw", "draw", "vertex", "vertex", "vertex", "vertex"]
-    assert list(plants["plant"]) == list(range(7))
-    assert plants["E"][3:].round(12).tolist() == [round(0.7 * 0.7 - 1, 12), round(1.3 * 0.7 - 1, 12),
-                                                  round(0.7 * 1.3 - 1, 12), round(1.3 * 1.3 - 1, 12)]
+    assert list(plants["kind"]) == ["nominal", "draw", "draw"] + ["vertex"] * 6 + ["box_corner"] * 2
+    assert list(plants["plant"]) == list(range(11))
+    assert plants["box_corner"].sum() == 4
+    assert plants.loc[plants["kind"] == "box_corner", "E"].round(12).tolist() == [-0.51, 0.69]
+    assert sorted(plants.loc[plants["box_corner"], "E"].round(12)) == [-0.51, -0.09, -0.09, 0.69]
     assert all(set(p) == {"K_v", "C_d"} for p in plants["params"][3:])
-    assert run.study_plants(2).equals(plants.iloc[:3])
+    assert run.study_plants(2).drop(columns="box_corner").equals(plants.iloc[:3].drop(columns="box_corner"))
+
+
+def test_designs_table_judges_matched_vertices_and_box_corners_apart() -> None:
+    """A design failing only on a box corner outside the bound is robust (on the matched vertices) but not
+    robust_on_box_corners, and its objectives leave that corner out; one failing on a shared corner is neither."""
+    plants = run.study_plants(2, vertices=True)
+    rows = []
+    for design, failing in (("a", 10), ("b", 5), ("c", None)):
+        for p in plants.itertuples():
+            fail = p.plant == failing
+            rows.append({"design": design, "variant": "smc", "period": "1ms", "scenario": "free_motion",
+                         "plant": p.plant, "kind": p.kind, "box_corner": p.box_corner, "E": p.E,
+                         **{f: np.nan for f in space.RANGES}, "k_eff": 1e-3, "fuzzy_mode": 0,
+                         "u_total_variation": 100.0 if fail else 1.0, "u_hf_power_fraction": 0.0, "iae": 0.1,
+                         "settling_time": 1.0, "failed": fail, "rule_stable": True,
+                         "outcome": "end stop" if fail else "converged"})
+    designs = run.designs_table(pd.DataFrame(rows)).set_index("design")
+    assert designs["robust"].tolist() == [True, False, True]
+    assert designs["robust_on_matched_vertices"].tolist() == [True, False, True]
+    assert designs["robust_on_box_corners"].tolist() == [False, False, True]
+    assert designs["robust_without_vertices"].tolist() == [True, True, True]
+    assert designs["failed_box_corners"].tolist() == [1, 1, 0] and designs["failed_vertices"].tolist() == [0, 1, 0]
+    assert designs["u_total_variation"].tolist() == [1.0, 100.0, 1.0] and designs["plants"].tolist() == [9, 9, 9]
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -44,8 +44,10 @@ def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], in
     p.add_argument("--seed", type=int, default=DEFAULT_SEED)
     p.add_argument("--draws", type=int, default=2, help="sweep draws per design point besides the nominal plant")
     p.add_argument("--vertices", action="store_true",
-                   help="also run every design point on the 4 corners of digging's [sweep] box in K_v and C_d (the "
-                        "input gain; the other parameters nominal): robust then means on these too")
+                   help="also run every design point on the vertices of digging's [sweep] box in K_v and C_d (the "
+                        "input gain; the other parameters nominal) cut by the matching bound |E| <= epsilon of (3b) "
+                        "(robust then means on these too) and on the box's 2 corners outside that bound (judged "
+                        "apart: designs.csv robust_on_box_corners)")
     p.add_argument("--variants", default=",".join(space.VARIANTS), help="comma-separated subset of "
                    + ", ".join(space.VARIANTS))
     p.add_argument("--scenarios", default="free_motion,digging")

@@ -273,7 +273,9 @@ def study_lines() -> list[str]:
     head = ["## Where does the fuzzy term beat SMC? The design-space study", "",
             "The full study (at least 10,000 closed-loop runs over phi_bl, u_Fm, sigma_phi and gamma_m for SMC and the "
             "FSMC laws, at 1 ms and 10 ms, free motion and digging, on the nominal plant, the +-30 % draws with the "
-            "largest and smallest input-gain error and the 4 corners of the box in K_v and C_d) runs by its own command; its summary is kept in "
+            "largest and smallest input-gain error and the 6 vertices of the plants the design assumes in K_v and C_d (the +-30 % box "
+            "cut by the matching bound |E| <= 0.3 of (3b); the box's 2 corners outside it, E = -0.51 and +0.69, judged "
+            "apart) runs by its own command; its summary is kept in "
             f"`{STUDY_SUMMARY}` (the command and seed in its first lines) and shown here. The sampling-aware design "
             "rule it is checked against is derived in `docs/sampling-rule.md`.", ""]
     if not path.is_file():

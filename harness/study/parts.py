@@ -50,7 +50,7 @@ def explore(args: argparse.Namespace) -> int:
     if args.draws < 0:
         raise InputError(f"--draws {args.draws}: must be >= 0")
     vertices = bool(getattr(args, "vertices", False))
-    plants = args.draws + 1 + (len(run.gain_vertices()) if vertices else 0)
+    plants = len(run.study_plants(args.draws, vertices))
     points = points_for(args.runs, len(variants), len(scenarios) * len(periods), plants)
     study = run.plan(points, args.seed, variants, periods, scenarios, args.draws, vertices=vertices)
     print(f"study: {len(study.specs)} runs ({points} design points per variant x {len(variants)} variants + "

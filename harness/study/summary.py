@@ -97,28 +97,38 @@ def front_rule_check(fronts: pd.DataFrame) -> pd.DataFrame:
 
 
 def robust_counts(designs: pd.DataFrame) -> list[str]:
-    """Markdown: the sampled design points per variant and cell that are robust (no failed plant), and, when the
-    study ran vertices, those robust on the nominal plant and the draws alone; then a plain sentence for every
-    variant and cell with no robust point."""
+    """Markdown: the sampled design points per variant and cell that are robust (no failed plant among the nominal
+    plant, the draws and, when the study ran vertices, the matched vertices), and then those robust on the nominal
+    plant and the draws alone and those robust on the nominal plant, the draws and the 4 raw box corners; then a
+    plain sentence for every variant and cell with no robust point, and one for every cell with no point robust on
+    the box corners."""
     sampled = designs[~designs["reference"]]
     with_vertices = "robust_without_vertices" in sampled
     keys = ["variant", "scenario", "period"]
     agg = {"points": ("design", "count"), "robust": ("robust", "sum")}
     if with_vertices:
         agg["robust_without_vertices"] = ("robust_without_vertices", "sum")
+        agg["robust_on_box_corners"] = ("robust_on_box_corners", "sum")
     table = sampled.groupby(keys, sort=True).agg(**agg).reset_index()
-    head = "| variant | scenario | period | design points | robust |" + (
-        " robust on the nominal plant and the draws alone |" if with_vertices else "")
+    head = ("| variant | scenario | period | design points | robust"
+            + (" (nominal, draws, matched vertices) | robust on the nominal plant and the draws alone | robust on "
+               "the nominal plant, the draws and the 4 box corners |" if with_vertices else " |"))
     lines = ["## Robust design points per cell", "", head,
-             "|---|---|---|---|---|" + ("---|" if with_vertices else "")]
+             "|---|---|---|---|---|" + ("---|---|" if with_vertices else "")]
     for r in table.itertuples():
         lines.append(f"| {r.variant} | {r.scenario} | {r.period} | {r.points} | {r.robust} |"
-                     + (f" {r.robust_without_vertices} |" if with_vertices else ""))
+                     + (f" {r.robust_without_vertices} | {r.robust_on_box_corners} |" if with_vertices else ""))
     lines.append("")
     for r in table.itertuples():
         if r.robust == 0:
             lines.append(f"- {r.period} {r.scenario}: no design point of {r.variant} is robust (0 of {r.points}"
                          + (f"; {r.robust_without_vertices} without the vertices)" if with_vertices else ")"))
+    if with_vertices:
+        for (scenario, period), cell in table.groupby(["scenario", "period"], sort=True):
+            if cell["robust_on_box_corners"].sum() == 0:
+                lines.append(f"- {period} {scenario}, judged on the 4 raw box corners instead of the matched "
+                             f"vertices: no design point of any variant is robust (0 of {int(cell['points'].sum())}; "
+                             f"{int(cell['robust'].sum())} on the matched vertices)")
     return lines + [""]
 
 
