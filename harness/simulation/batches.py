@@ -21,6 +21,7 @@ import json
 import math
 import os
 import shutil
+import uuid
 from collections.abc import Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -221,7 +222,10 @@ def _execute(scenario: Scenario, controller: str, param_sets: list, bounds: list
         if getattr(client, "_harness_shipped", None) != digest:  # once per client (and so per worker)
             client.register_plugin(_plugin_class()(files))
             client._harness_shipped = digest
-        futures = {client.submit(_chunk, *args[i], None, None, pure=False, key=f"chunk-{i}-{os.getpid()}"): i
+        # a key of this call's own: a resume in the same process submits the same chunk indices again, and a key
+        # still held by the scheduler for a future the interrupted call cancelled would come back cancelled
+        call = uuid.uuid4().hex[:12]
+        futures = {client.submit(_chunk, *args[i], None, None, pure=False, key=f"chunk-{i}-{os.getpid()}-{call}"): i
                    for i in todo}
         pending = as_completed(list(futures))
         for future in pending:
