@@ -26,8 +26,10 @@ COVERED = ("fsmc-harness build --design my_plant/", "fsmc-harness run-design my_
 
 
 def page_commands() -> list[str]:
-    """The command lines of the page's ```bash blocks, in order."""
-    blocks = re.findall(r"^```bash\n(.*?)^```", PAGE.read_text(encoding="utf-8"), re.S | re.M)
+    """The command lines of the page's ```bash blocks before the two-link arm's section (which
+    tests/test_arm_walkthrough.py runs), in order."""
+    text = PAGE.read_text(encoding="utf-8").split("\n## 7. A nonlinear two-link arm")[0]
+    blocks = re.findall(r"^```bash\n(.*?)^```", text, re.S | re.M)
     return [line.strip() for block in blocks for line in block.splitlines() if line.strip()]
 
 

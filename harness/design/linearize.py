@@ -24,7 +24,7 @@ dx(T)/du of the flow map, and
 which is exact (to rounding and the FMU's own integration error) for a linear time-invariant plant and, for a
 nonlinear one, the linearization along the trajectory's first T seconds: its error is of order T times how fast
 the Jacobian changes along it (none at an equilibrium). The error estimates are the Richardson estimates of Phi
-divided by T.
+divided by T. `--vary` re-linearizes the same way at every vertex (the operating point's state and input kept).
 """
 from __future__ import annotations
 
@@ -255,11 +255,10 @@ class Problem:
                 self.parameters[name] = value
             else:
                 raise InputError(f"--at {name}: a {var.causality}, not a state, input or parameter of {self.label}")
-        if request.vary:
-            raise InputError("--vary with a Co-Simulation-only FMU: not yet supported")
 
-    def linearize_cs(self) -> Linearization:
-        """A, B of a Co-Simulation-only FMU from short simulations (the module's docstring)."""
+    def linearize_cs(self, parameters: dict[str, float] | None = None) -> Linearization:
+        """A, B of a Co-Simulation-only FMU from short simulations (the module's docstring), with the --at
+        parameters, or `parameters` (a vertex of --vary) in their place."""
         from scipy.linalg import expm, logm
 
         from harness.simulation.me_plant import CSPlant
@@ -269,7 +268,7 @@ class Problem:
         try:
             setters = [request.state_start[s] for s in states]
             starts = {request.state_start[s]: self.vars[request.state_start[s]].start or 0.0 for s in states}
-            base = {**self.parameters, **starts, **self.input_at}
+            base = {**(self.parameters if parameters is None else parameters), **starts, **self.input_at}
             for name, value in self.state_at.items():
                 base[request.state_start[name]] = value
             x_op = plant.initial(base, states)
@@ -415,7 +414,8 @@ def linearize(request: Request) -> Result:
         vertices = []
         for corner in itertools.product(*(request.vary[name] for name in names)):
             point = dict(zip(names, corner))
-            lin = problem.linearize({**problem.parameters, **point})
+            params = {**problem.parameters, **point}
+            lin = problem.linearize_cs(params) if problem.cs else problem.linearize(params)
             vertices.append((point, lin.A, lin.B))
         matching = _Sampled((nominal.A, nominal.B), vertices).check()
     return Result(request=request, nominal=nominal, state_units=[problem.vars[s].unit for s in request.states],

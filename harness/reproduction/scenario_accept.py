@@ -5,7 +5,7 @@ The robustness set is the nominal plant, the vertices of the [sweep] box (harnes
 excavator's loop) runs on fsmc.fmu and hydraulic_axis.fmu of the FMU folder by the native batch runner, with the
 controller options of `run` (--controller smc|fsmc, --params, --set); a design scenario (designs/scenarios/) runs
 on the design's two FMUs of the FMU folder by the Python master (--controller design|smc, --set NAME=VALUE on the
-controller). Every criterion is evaluated on every plant (harness/analysis/criteria.py); the verdicts are printed
+controller), or on the design's controller and the scenario's own `[plant] fmu`, whose parameters its [sweep] names. Every criterion is evaluated on every plant (harness/analysis/criteria.py); the verdicts are printed
 as a table and optionally written as JUnit XML (harness/output/verdicts.py). Exit code 0 if every criterion is met
 on every plant, 1 if one failed, 2 for bad input.
 """
@@ -88,7 +88,7 @@ def paper_verdicts(scenario_ref: str, controller: str, params: str | None, items
 def design_verdicts(scenario_ref: str, controller: str, overrides: dict[str, float | int],
                     dist: Path) -> tuple[list[Verdict], dict[str, float], dict[str, str]]:
     """The verdicts of a design scenario, the nominal values of its swept parameters and the run's properties."""
-    from harness.design.scenario import design_system, load_design_scenario
+    from harness.design.scenario import load_design_scenario, scenario_system
     from harness.design.scenario_accept import robustness_set, run_signals, scenario_criteria
     from harness.simulation.master import Master
 
@@ -101,20 +101,22 @@ def design_verdicts(scenario_ref: str, controller: str, overrides: dict[str, flo
         raise InputError(f"accept --scenario {scenario.path}: --controller must be design or smc for a design "
                          f"scenario, got '{controller}'")
     name = scenario.design.name
-    for fmu in (name, f"{name}_plant"):
+    own = scenario.plant_fmu  # [plant] fmu: the user's plant FMU takes the design's linear plant's place
+    for fmu in (name,) if own is not None else (name, f"{name}_plant"):
         if not (dist / f"{fmu}.fmu").is_file():
             raise InputError(f"{dist / f'{fmu}.fmu'} is missing: build the design's FMUs with `fsmc-harness build "
                              f"--design {scenario.design.path} --out DIR` and name DIR with --dist")
-    plants, nominal = robustness_set(scenario, dist / f"{name}_plant.fmu")
-    run = scenario.raw.scenario
+    plants, nominal = robustness_set(scenario, own.path if own is not None else dist / f"{name}_plant.fmu")
     times = scenario.times()
+    system = scenario_system(scenario)
+    signals = {key: values for key, values in scenario.signals(times).items() if key in system.signals}
     verdicts = []
-    with Master.load(design_system(scenario.design, run.plant_step, run.controller_period), dist) as master:
+    with Master.load(system, dist) as master:
         for plant in plants:
             starts = scenario.start_values()
             starts["plant"].update(plant.params)
             starts["controller"].update(overrides)
-            rec = master.run(times, scenario.signals(times), starts)
+            rec = master.run(times, signals, starts)
             verdicts += [Verdict(c, plant, v) for c, v in
                          evaluate(criteria, run_signals(scenario, rec), _after(scenario.raw.accept))]
     props = {"scenario": str(scenario.path), "controller": controller, "plants": str(len(plants))}
