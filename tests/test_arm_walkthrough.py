@@ -126,3 +126,18 @@ def test_linearization_matches_the_jacobian_of_the_arm_equations(walk: dict) -> 
     skeleton = tomllib.loads((work / "skeleton.toml").read_text())
     assert np.abs(np.array(skeleton["plant"]["A"]) - A).max() < 1e-8 * np.abs(A).max()
     assert np.abs(np.array(skeleton["plant"]["B"]) - B).max() < 1e-8 * np.abs(B).max()
+
+
+def test_sweep_of_a_parameter_the_plant_fmu_lacks_is_one_line(walk: dict, tmp_path: Path) -> None:
+    """[sweep] names a parameter the scenario's own plant FMU does not have: one line naming it and the FMU, exit 2,
+    before anything runs."""
+    work = walk["work"] / "my_arm"
+    text = (work / "accept.toml").read_text().replace('parameters = ["m2", "payload"]', 'parameters = ["m3"]')
+    text = text.replace('design = "two_link_arm.toml"', f'design = "{work / "two_link_arm.toml"}"')
+    text = text.replace('fmu = "fmus/TwoLinkArm.fmu"', f'fmu = "{work / "fmus" / "TwoLinkArm.fmu"}"')
+    (tmp_path / "bad.toml").write_text(text)
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "fsmc-harness"), "accept", "--scenario", "bad.toml",
+                           "--dist", str(work / "fmus")], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stdout == "", proc.stdout + proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and proc.stderr.strip().endswith(
+        "[sweep] parameters: 'm3' is not a parameter of the plant FMU TwoLinkArm.fmu"), proc.stderr
