@@ -5,8 +5,9 @@ The robustness set is the nominal plant, the vertices of the [sweep] box (harnes
 excavator's loop) runs on fsmc.fmu and hydraulic_axis.fmu of the FMU folder by the native batch runner, with the
 controller options of `run` (--controller smc|fsmc, --params, --set); a design scenario (designs/scenarios/) runs
 on the design's two FMUs of the FMU folder by the Python master (--controller design|smc, --set NAME=VALUE on the
-controller), or on the design's controller and the scenario's own `[plant] fmu`, whose parameters its [sweep] names. Every criterion is evaluated on every plant (harness/analysis/criteria.py); the verdicts are printed
-as a table and optionally written as JUnit XML (harness/output/verdicts.py). Exit code 0 if every criterion is met
+controller), or on the design's controller and the scenario's own `[plant] fmu`, whose parameters its [sweep]
+names. Every criterion is evaluated on every plant (harness/analysis/criteria.py); the verdicts are printed as a
+table and optionally written as JUnit XML (harness/output/verdicts.py). Exit code 0 if every criterion is met
 on every plant, 1 if one failed, 2 for bad input.
 """
 from __future__ import annotations
