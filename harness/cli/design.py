@@ -116,7 +116,7 @@ def cmd_run_design(args: argparse.Namespace) -> int:
         print(f"run incomplete: {rec.error}", file=sys.stderr)
         return 1
     metric_units = scenario.metric_units()
-    print(f"  output of interest: {scenario.design.state_names[scenario.output]}")
+    print(f"  output of interest: {scenario.output_label()[0]}")
     for key, value in scenario.metrics(rec).items():
         print(f"  {key:26s} {value:12.6g} {metric_units[key]}")
     return 0

@@ -3,14 +3,17 @@
 * interface contract: the controller FMU declares, for the design's n and m, the inputs x[i], x_ref[i], dx_ref[i],
   the outputs u[j], u_eq[j], u_sw[j], u_fuzzy[j], s[j], phi[j], the parameters and the calculated K_E[j,i]; the
   plant FMU the inputs u[j], w[i] and the outputs x[i]; both the parameters x_op[i], u_op[j] for a design with a
-  non-zero [operating_point] (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
+  non-zero [operating_point], the controller the inputs r[j] and the parameter tracking_mode for a design that
+  tracks outputs ([tracking] mode 'output' or 'model') (FMI 2.0 names; an FMI 3.0 FMU's arrays by their elements);
 * law vs oracle: for a seeded sequence of random inputs (stepped, so that Delta s of (24) is exercised), every
   output equals the independent oracle's law (reference_data/design_oracle.py, with the design's C) to 1e-9 of its
   own scale (output_scales: the largest term of (28) for u and its terms, the magnitudes of the terms of s and
-  phi for those), in every fuzzy mode;
+  phi for those), in every fuzzy mode; a design that tracks outputs is also given a random r (and random x_ref,
+  dx_ref, which it must ignore), the oracle making x_ref, dx_ref from r (its equilibrium solve, or its own exact
+  discretisation of the reference model, x_m from 0);
 * closed loop vs oracle: every design scenario of the design (designs/scenarios/), run on the two FMUs by the
-  generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state, and the
-  plant's next state the oracle's exact discretisation (of the deviation model about the design's operating point,
+  generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state (and at
+  the oracle's x_ref of the scenario's r, for a design that tracks outputs), and the plant's next state the oracle's exact discretisation (of the deviation model about the design's operating point,
   x_op and u_op as the oracle reads them from the design file), to 1e-9 (relative).
 """
 from __future__ import annotations
@@ -53,11 +56,12 @@ def _channel(values: dict, key: str, default: np.ndarray, m: int) -> np.ndarray:
 
 def oracle_design(design: Design, fuzzy_mode: int, controller: dict | None = None):
     """The oracle's Design for this design file, with our C (C is not unique for m > 1, Remark 2), the fuzzy law
-    of fuzzy_mode and any controller start-value overrides of phi_bl and sigma_phi."""
+    of fuzzy_mode, our K_m of the reference model (not unique for m > 1 either; the oracle checks nothing of it but
+    uses it as the FMU does) and any controller start-value overrides of phi_bl and sigma_phi."""
     oracle, controller = _oracle(), dict(controller or {})
     law = {0: "none", 1: "tanh", 2: "gamma_delta", 3: "gamma"}[fuzzy_mode]
     model = oracle.load_design(design.path)
-    return dataclasses.replace(model, C=design.C, fuzzy=law,
+    return dataclasses.replace(model, C=design.C, fuzzy=law, K_m=design.K_m,
                                phi_bl=_channel(controller, "phi_bl", design.phi_bl, design.m),
                                sigma_phi=_channel(controller, "sigma_phi", design.fuzzy["sigma_phi"], design.m))
 
@@ -75,6 +79,8 @@ def check_contract(controller: Path, plant: Path, design: Design) -> CheckResult
         op = {("parameter", f"x_op[{i}]") for i in range(1, n + 1)} | {("parameter", f"u_op[{j}]")
                                                                           for j in range(1, m + 1)}
         want, plant_want = want | op, plant_want | op
+    if design.tracking_mode != "state":
+        want |= {("input", f"r[{j}]") for j in range(1, m + 1)} | {("parameter", "tracking_mode")}
     problems = []
     for fmu, wanted in ((controller, want), (plant, plant_want)):
         declared = {(v.causality, name) for name, v in scalar_variables(read_fmu_description(fmu), fmu.name).items()}
@@ -101,7 +107,9 @@ def output_scales(design: Design, law, x: np.ndarray, x_ref: np.ndarray) -> np.n
 def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 2001) -> CheckResult:
     """The FMU's outputs against the oracle's law for identical inputs, every fuzzy mode: the largest difference of
     any output relative to its own scale (output_scales). Steps of 1 ms (of T_s for the discrete reaching law); the
-    super-twisting term v is advanced by the oracle from s as the FMU advances it."""
+    super-twisting term v is advanced by the oracle from s as the FMU advances it. A design that tracks outputs gets
+    a random r each sample; the oracle's x_ref, dx_ref come from r (references), the FMU's x_ref, dx_ref inputs get
+    other random values, which it must ignore."""
     oracle, rng = _oracle(), np.random.default_rng(seed)
     n, m = design.n, design.m
     h = design.T_s if design.switching_law == "discrete" else 1e-3
@@ -112,14 +120,19 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
         try:
             fmu.initialize({"fuzzy_mode": mode})
             s_prev, names, v = None, [f"{name}[{j + 1}]" for name in OUTPUTS for j in range(m)], np.zeros(m)
+            reference = references(model, design, h)
             for k in range(samples):
                 x, x_ref, dx_ref = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
                 x, x_ref = design.x_op + x, design.x_op + x_ref  # about the operating point (absolute inputs)
+                given = {f"x_ref[{i + 1}]": x_ref[i] for i in range(n)}
+                given.update({f"dx_ref[{i + 1}]": dx_ref[i] for i in range(n)})
+                if reference is not None:  # the FMU makes its own x_ref from r and must ignore its x_ref inputs
+                    r = rng.normal(size=m)
+                    given.update({f"r[{j + 1}]": r[j] for j in range(m)})
+                    x_ref, dx_ref = reference(r)
                 if rng.random() < 0.3:  # near the surface, where sgn/sat and the fuzzy terms switch
                     x = x_ref + 1e-4 * rng.normal(size=n)
-                fmu.set_values({**{f"x[{i + 1}]": x[i] for i in range(n)},
-                                **{f"x_ref[{i + 1}]": x_ref[i] for i in range(n)},
-                                **{f"dx_ref[{i + 1}]": dx_ref[i] for i in range(n)}})
+                fmu.set_values({**{f"x[{i + 1}]": x[i] for i in range(n)}, **given})
                 got = fmu.get_values(names)
                 law = oracle.control(model, x, x_ref, dx_ref, s_prev, v)
                 expected = np.concatenate([getattr(law, name) for name in OUTPUTS])
@@ -132,6 +145,25 @@ def check_law(controller: Path, design: Design, samples: int = 300, seed: int = 
     return CheckResult(f"law vs oracle (design {design.name})", worst <= TOLERANCE,
                        f"max |output_FMU - output_oracle| / its scale = {worst:.2e} over {samples} samples x 4 "
                        f"fuzzy modes (tolerance {TOLERANCE:g})")
+
+
+def references(model, design: Design, h: float):
+    """None for a design in [tracking] mode 'state'; else a function of r (m values) giving the oracle's (x_ref,
+    dx_ref) at this controller sample and advancing it over the step h that follows: mode 'output' the
+    equilibrium of r, dx_ref = 0; mode 'model' the oracle's reference model (x_m from 0, exact over h with r
+    held)."""
+    oracle = _oracle()
+    if design.tracking_mode == "state":
+        return None
+    if design.tracking_mode == "output":
+        return lambda r: (oracle.equilibrium_reference(model, r), np.zeros(design.n))
+    ref_model = oracle.ReferenceModel(model, h)
+
+    def step(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = ref_model.reference(r)
+        ref_model.advance(r)
+        return out
+    return step
 
 
 def advance_twisting(model, v: np.ndarray, s: np.ndarray, h: float) -> np.ndarray:
@@ -161,6 +193,11 @@ def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | No
     u = np.column_stack([rec.columns[f"u[{j + 1}]"][::ratio][:N] for j in range(m)])
     s = np.column_stack([rec.columns[f"s[{j + 1}]"][::ratio][:N] for j in range(m)])
     ref = np.column_stack([signals[f"x_ref[{i + 1}]"][::ratio][:N] for i in range(n)])
+    dref = np.zeros((N, n))
+    reference = references(model, design, T)
+    if reference is not None:  # the oracle's x_ref, dx_ref of the scenario's r
+        r = np.column_stack([signals[f"r[{j + 1}]"][::ratio][:N] for j in range(m)])
+        ref, dref = (np.array(v) for v in zip(*(reference(r[k]) for k in range(N))))
     w = np.column_stack([signals[f"w[{i + 1}]"][::ratio][:N] for i in range(n)])
     A = scenario.A
     Phi, Gamma, _ = oracle.discretise(A, np.eye(n), T)
@@ -168,7 +205,7 @@ def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | No
     worst_law = worst_step = 0.0
     v = np.zeros(m)
     for k in range(N):
-        law = oracle.control(model, x[k], ref[k], np.zeros(n), s[k - 1] if k > 0 else None, v)
+        law = oracle.control(model, x[k], ref[k], dref[k], s[k - 1] if k > 0 else None, v)
         v = advance_twisting(model, v, s[k], T)
         worst_law = max(worst_law, float(np.abs(law.u - u[k]).max() / u_scale))
         # the deviation model about the operating point: x+ = x_op + Phi (x - x_op) + Gamma (B (u - u_op) + w)

@@ -1,7 +1,9 @@
 """Metrics of a design scenario's run (a Recording of the design's closed loop), each defined exactly.
 
 Notation: t_k the recorded times, t_N the last; y(t) = x_k(t) the output of interest (the scenario's
-[scenario] output, a state of the design; default the first) and r(t) = x_ref,k(t) its reference. A run is cut
+[scenario] output, a state of the design; default the first) and r(t) = x_ref,k(t) its reference; for a design
+that tracks outputs ([tracking] mode 'output' or 'model') y(t) = (C_y x(t))_j and r(t) = r_j(t), the reference
+the FMU takes (harness.design.scenario). A run is cut
 into segments at the times where the scenario's reference or disturbance steps (a disturbance step starts a new
 transient).
 
@@ -93,9 +95,11 @@ def _output_metrics(t: np.ndarray, y: np.ndarray, r: np.ndarray, cuts: list[floa
 
 
 def design_metrics(rec: Recording, n: int, m: int, cuts: list[float] | None = None,
-                   phi_bl: np.ndarray | None = None, output: int = 0) -> dict[str, float]:
+                   phi_bl: np.ndarray | None = None, output: int = 0,
+                   tracked: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, float]:
     """The metrics of one run, with segments cut at `cuts` (the step times of the reference and disturbance) and
-    y = x[output + 1] (0-based index `output`) the output of interest (module docstring):
+    y = x[output + 1] (0-based index `output`) the output of interest with reference x_ref[output + 1], or y and
+    its reference given as `tracked` (module docstring):
 
     - settling_time: the worst segment's time, from its start, until |y(t) - y(t_b)| stays within
       SETTLING_FRACTION (2 %) of the output's step S, t_b the segment's last sample (0 if y never moves);
@@ -114,7 +118,6 @@ def design_metrics(rec: Recording, n: int, m: int, cuts: list[float] | None = No
     """
     t = rec.columns["time"][:rec.rows]
     x = _matrix(rec, "x", n)
-    x_ref = _matrix(rec, "x_ref", n)
     s = _matrix(rec, "s", m)
     phi = np.abs(_matrix(rec, "phi", m))
     layer = np.zeros(m) if phi_bl is None else np.asarray(phi_bl, dtype=float)
@@ -134,7 +137,8 @@ def design_metrics(rec: Recording, n: int, m: int, cuts: list[float] | None = No
     signs = np.sign(s[half:])
     changes = float(np.sum((signs[1:] * signs[:-1]) < 0))
     return {
-        **_output_metrics(t, x[:, output], x_ref[:, output], list(cuts or [])),
+        **_output_metrics(t, *(tracked if tracked is not None else
+                               (x[:, output], _matrix(rec, "x_ref", n)[:, output])), list(cuts or [])),
         "settling_time_all_states": float(settling), "reaching_time": float(reaching),
         "max_abs_u": float(np.abs(u).max()),
         "u_total_variation_per_s": float(np.abs(np.diff(u[half:], axis=0)).sum() / span) if span else math.nan,

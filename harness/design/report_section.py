@@ -49,18 +49,23 @@ def run_all(dist: Path, names: list[str] | None = None) -> list[DesignRun]:
 
 
 def figure(runs: list[DesignRun], path: Path) -> None:
-    """Relative state errors e_i / max|e_i|, inputs u_j and sliding functions s_j against time, one column per
-    variant; legends with the design's state and input names and units."""
+    """Relative state errors e_i / max|e_i| (output errors y_j - r_j for a design that tracks y = C_y x), inputs
+    u_j and sliding functions s_j against time, one column per variant; legends with the design's state and input
+    names and units."""
     fig, axes = plt.subplots(3, len(runs), figsize=(5.5 * len(runs), 7.5), sharex=True, squeeze=False)
     for col, run in enumerate(runs):
         rec, design = run.recording, run.scenario.design
         t = rec.columns["time"][:rec.rows]
-        for i in range(1, design.n + 1):
-            e = rec.columns[f"x[{i}]"][:rec.rows] - rec.columns[f"x_ref[{i}]"][:rec.rows]
+        if run.scenario.tracks_outputs:  # the outputs y = C_y x against r
+            errors = [(f"y{j}", f"y[{j}]", f"r[{j}]", "") for j in range(1, design.m + 1)]
+        else:
+            errors = [(design.state_names[i - 1], f"x[{i}]", f"x_ref[{i}]", design.state_units[i - 1])
+                      for i in range(1, design.n + 1)]
+        for name, value, reference, unit in errors:
+            e = rec.columns[value][:rec.rows] - rec.columns[reference][:rec.rows]
             peak = np.abs(e).max()
-            unit = f" {design.state_units[i - 1]}" if design.state_units[i - 1] else ""
-            axes[0, col].plot(t, e / peak if peak > 0 else e, lw=1,
-                              label=f"{design.state_names[i - 1]} error / {peak:.3g}{unit}")
+            unit = f" {unit}" if unit else ""
+            axes[0, col].plot(t, e / peak if peak > 0 else e, lw=1, label=f"{name} error / {peak:.3g}{unit}")
         for j in range(1, design.m + 1):
             unit = f" [{design.input_units[j - 1]}]" if design.input_units[j - 1] else ""
             axes[1, col].plot(t, rec.columns[f"u[{j}]"][:rec.rows], lw=0.8, label=f"{design.input_names[j - 1]}{unit}")
@@ -118,7 +123,7 @@ def section(runs: list[DesignRun], figures: dict[str, str]) -> str:
         else:
             lines.append("C given; sliding poles: " + ", ".join(f"{p:.6g}" for p in design.sliding_poles()) + ".")
         units = scenario.metric_units()
-        lines += ["", f"Output of interest: {design.state_names[scenario.output]}.", "",
+        lines += ["", f"Output of interest: {scenario.output_label()[0]}.", "",
                   "| controller | " + " | ".join(f"{k} [{units[k]}]" for k in units) + " |",
                   "| --- | " + " | ".join("---" for _ in units) + " |"]
         for run in group:

@@ -11,6 +11,14 @@ controller start-value overrides. The system it runs is the design's loop, made 
 with the plant first at each t_k (its x has no direct feedthrough), and x, the controller's outputs and the
 exogenous signals recorded.
 
+A design that tracks outputs ([tracking] mode "output" or "model") takes r (m values) instead: the FMU makes its
+own x_ref, dx_ref from r (harness.design.tracking), so the loop wires `r[j] -> controller.r[j]` in place of x_ref,
+dx_ref; `[reference] r` gives the step of r (`value`, n values of x_ref, is then refused, and `r` in mode "state").
+The run records r[j] and adds the columns y[j] = (C_y x)_j, computed from the recorded x after the run (unit-less:
+a row of C_y may weigh states of different units; numbered, as the design file names no outputs). The output of
+interest is then y_j (`[scenario] output = "yJ"`, default y1) with its reference r_j: settling, overshoot and
+steady-state error are those of y_j against the step of r_j.
+
 `[plant] fmu` puts a plant FMU of the user's (any FMI 2.0 or 3.0 Co-Simulation FMU) in place of the design's
 linear plant: its outputs `states` are x[1..n], its inputs `inputs` take u[1..m], `start` gives its start values
 (checked by harness.design.plant_fmu); w is then not connected (`[disturbance]` must be none), the columns are the
@@ -56,8 +64,10 @@ class RunTable(Strict):
     controller_period: float = Field(gt=0, allow_inf_nan=False,
                                      description="s, an integer multiple of plant_step")
     output: str | None = Field(None, description="the output of interest: the name of a state of the design "
-                               "([plant] states; default: the first state); settling time, overshoot and "
-                               "steady-state error are those of this output (harness/design/metrics.py)")
+                               "([plant] states; default: the first state), or for a design whose [tracking] mode "
+                               "is 'output' or 'model' one of y1..ym, y = C_y x (default y1); settling time, "
+                               "overshoot and steady-state error are those of this output against its reference "
+                               "(harness/design/metrics.py)")
 
 
 class InitialTable(Strict):
@@ -67,10 +77,14 @@ class InitialTable(Strict):
 
 
 class ReferenceTable(Strict):
-    """[reference]: x_ref(t); dx_ref = 0 (a step carries no derivative)."""
+    """[reference]: x_ref(t) with dx_ref = 0 (a step carries no derivative); for a design whose [tracking] mode is
+    'output' or 'model', r(t) for y = C_y x instead."""
 
-    kind: Literal["zero", "step"] = Field(description="'zero': x_ref = 0; 'step': x_ref = value from `time` on")
-    value: list[float] | None = Field(None, description="n values of the step")
+    kind: Literal["zero", "step"] = Field(description="'zero': x_ref = 0 (r = 0); 'step': x_ref = value (r = r) from "
+                                          "`time` on")
+    value: list[float] | None = Field(None, description="n values of the step of x_ref ([tracking] mode 'state')")
+    r: list[float] | None = Field(None, description="m values of the step of r, the reference of y = C_y x "
+                                  "([tracking] mode 'output' or 'model')")
     time: float = Field(0.0, ge=0, allow_inf_nan=False, description="s, when the step happens")
 
 
@@ -150,10 +164,32 @@ class DesignScenario:
         return self.raw.scenario.name
 
     @property
+    def tracks_outputs(self) -> bool:
+        """Whether the design tracks r for y = C_y x ([tracking] mode 'output' or 'model')."""
+        return self.design.tracking_mode != "state"
+
+    @property
     def output(self) -> int:
-        """0-based index of the output of interest among the design's states ([scenario] output; default 0)."""
+        """0-based index of the output of interest ([scenario] output; default 0): among the design's states, or
+        among y_1..y_m when the design tracks outputs."""
         name = self.raw.scenario.output
-        return 0 if name is None else self.design.state_names.index(name)
+        if name is None:
+            return 0
+        return output_names(self.design.m).index(name) if self.tracks_outputs else self.design.state_names.index(name)
+
+    def output_label(self) -> tuple[str, str]:
+        """(name, unit) of the output of interest: the state's name and unit, or yJ and "" (unit-less)."""
+        if self.tracks_outputs:
+            return output_names(self.design.m)[self.output], ""
+        return self.design.state_names[self.output], self.design.state_units[self.output]
+
+    def tracked(self, rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+        """(y, its reference) of the output of interest over the recorded rows: x_i and x_ref,i, or y_j = (C_y x)_j
+        and r_j when the design tracks outputs."""
+        k, rows = self.output + 1, rec.rows
+        if self.tracks_outputs:
+            return rec.columns[f"y[{k}]"][:rows], rec.columns[f"r[{k}]"][:rows]
+        return rec.columns[f"x[{k}]"][:rows], rec.columns[f"x_ref[{k}]"][:rows]
 
     @property
     def ratio(self) -> int:
@@ -162,11 +198,12 @@ class DesignScenario:
 
     def metrics(self, rec: Recording) -> dict[str, float]:
         """The metrics of a complete run of this scenario (harness.design.metrics.design_metrics of its output)."""
-        return design_metrics(rec, self.design.n, self.design.m, self.step_times(), self.design.phi_bl, self.output)
+        return design_metrics(rec, self.design.n, self.design.m, self.step_times(), self.design.phi_bl, self.output,
+                              tracked=self.tracked(rec))
 
     def metric_units(self) -> dict[str, str]:
         """The unit of each metric for this scenario's output and the design's inputs."""
-        return metric_units(self.design.state_units[self.output], self.design.input_units)
+        return metric_units(self.output_label()[1], self.design.input_units)
 
     def times(self) -> np.ndarray:
         """Communication points t_k = k h, k = 0..N."""
@@ -179,13 +216,18 @@ class DesignScenario:
                 if table.kind == kind]
 
     def signals(self, times: np.ndarray) -> dict[str, np.ndarray]:
-        """The exogenous signals x_ref[i], dx_ref[i], w[i] over the given times."""
+        """The exogenous signals x_ref[i], dx_ref[i], w[i] over the given times, and r[j] (zero unless the design
+        tracks outputs and [reference] steps r)."""
         n = self.design.n
         out: dict[str, np.ndarray] = {}
         ref, dist = self.raw.reference, self.raw.disturbance
+        for j in range(self.design.m):
+            out[f"r[{j + 1}]"] = (np.where(times >= ref.time - 1e-12, ref.r[j], 0.0)
+                                  if ref.kind == "step" and ref.r is not None
+                                  else np.zeros_like(times))
         for i in range(n):
             x_ref = np.zeros_like(times)
-            if ref.kind == "step":
+            if ref.kind == "step" and ref.value is not None:
                 x_ref = np.where(times >= ref.time - 1e-12, ref.value[i], 0.0)
             w = np.zeros_like(times)
             if dist.kind == "step":
@@ -219,7 +261,8 @@ def design_system(design: Design, plant_step: float, controller_period: float) -
     integer multiple of the plant step."""
     try:
         return designs.design_system(design.name, design.n, design.m, plant_step, controller_period,
-                                     units=naming.element_units(design))
+                                     units=naming.element_units(design),
+                                     tracks_outputs=design.tracking_mode != "state")
     except ValueError as exc:
         raise InputError(str(exc)) from None
 
@@ -246,12 +289,16 @@ def load_design_scenario(name_or_path: str | Path) -> DesignScenario:
                                    where=f"{path}: [scenario] design")
     design = load_design(design_file)
     n, m = design.n, design.m
-    if raw.scenario.output is not None and raw.scenario.output not in design.state_names:
+    tracks = design.tracking_mode != "state"
+    if raw.scenario.output is not None and tracks and raw.scenario.output not in output_names(m):
+        raise InputError(f"{path}: [scenario] output: '{raw.scenario.output}' is not an output of design "
+                         f"{design.name}, which tracks y = C_y x ([tracking] mode '{design.tracking_mode}'; outputs: "
+                         f"{', '.join(output_names(m))})")
+    if raw.scenario.output is not None and not tracks and raw.scenario.output not in design.state_names:
         raise InputError(f"{path}: [scenario] output: '{raw.scenario.output}' is not a state of design "
                          f"{design.name} (states: {', '.join(design.state_names)})")
     x0 = _vector(path, "[initial] x0", raw.initial.x0, n)
-    if raw.reference.kind == "step":
-        _vector(path, "[reference] value", raw.reference.value, n)
+    _check_reference(path, raw.reference, design)
     if raw.disturbance.kind == "step":
         _vector(path, "[disturbance] value", raw.disturbance.value, n)
     plant = raw.plant
@@ -269,6 +316,25 @@ def load_design_scenario(name_or_path: str | Path) -> DesignScenario:
         B = B * _matrix(path, "[plant] B_scale", plant.B_scale, (n, m))
     design_system(design, raw.scenario.plant_step, raw.scenario.controller_period)  # the rates must fit
     return DesignScenario(path=path, raw=raw, design=design, x0=x0, A=A, B=B, plant_fmu=plant_fmu)
+
+
+def output_names(m: int) -> list[str]:
+    """The names of the outputs y = C_y x of a design that tracks outputs: y1..ym."""
+    return [f"y{j + 1}" for j in range(m)]
+
+
+def _check_reference(path: Path, ref: ReferenceTable, design: Design) -> None:
+    """InputError unless [reference] fits the design's tracking mode: a step gives `value` (n values of x_ref) in
+    mode 'state', `r` (m values) in modes 'output' and 'model' (the other key is refused in either kind)."""
+    mode = design.tracking_mode
+    wanted, other = ("value", "r") if mode == "state" else ("r", "value")
+    if getattr(ref, other) is not None:
+        what = ("n values of x_ref, for a design in [tracking] mode 'state'" if other == "value" else
+                "m values of the reference of y = C_y x, for a design in [tracking] mode 'output' or 'model'")
+        raise InputError(f"{path}: [reference] {other}: design {design.name} is in [tracking] mode '{mode}'; {other} "
+                         f"gives {what}: give {wanted}")
+    if ref.kind == "step":
+        _vector(path, f"[reference] {wanted}", getattr(ref, wanted), design.n if wanted == "value" else design.m)
 
 
 def _plant_fmu(path: Path, design: Design, raw: DesignScenarioFile) -> PlantFmu:
@@ -299,6 +365,12 @@ def run_design_scenario(scenario: DesignScenario, dist: Path,
         rec = master.run(times, signals, starts)
     if scenario.plant_fmu is not None and rec.rows:
         _check_initial_state(scenario, system, rec)
+    if scenario.tracks_outputs:  # y = C_y x, from the recorded x (the FMUs have no output y)
+        design = scenario.design
+        x = np.column_stack([rec.columns[f"x[{i + 1}]"] for i in range(design.n)])
+        for j in range(design.m):
+            rec.columns[f"y[{j + 1}]"] = x @ design.C_y[j]
+            rec.units[f"y[{j + 1}]"] = ""
     return rec
 
 

@@ -23,12 +23,9 @@ def output_index(scenario: DesignScenario) -> int:
 
 
 def output_name(scenario: DesignScenario) -> tuple[str, str]:
-    """(name, unit) of the output of interest: the design's name of that state ([plant] states) and its unit."""
-    i = output_index(scenario)
-    design = scenario.design
-    names = design.state_names or [f"x{k + 1}" for k in range(design.n)]
-    units = design.state_units or [""] * design.n
-    return names[i], units[i]
+    """(name, unit) of the output of interest: the design's name of that state ([plant] states) and its unit, or
+    yJ (unit-less) for a design that tracks y = C_y x (DesignScenario.output_label)."""
+    return scenario.output_label()
 
 
 def input_names(scenario: DesignScenario) -> dict[str, str]:
@@ -53,12 +50,12 @@ def scenario_criteria(scenario: DesignScenario) -> list[Criterion]:
 
 def run_signals(scenario: DesignScenario, rec: Recording) -> Signals:
     """The Signals of one run of the design's closed loop (a Recording: x[i], x_ref[i], u[j], s[j])."""
-    i = output_index(scenario) + 1
     output, unit = output_name(scenario)
+    y, y_ref = scenario.tracked(rec)
     inputs = input_names(scenario)
     col = {name: rec.columns[name][:rec.rows] for name in rec.columns}
     m = scenario.design.m
-    return Signals(t=col["time"], y=col[f"x[{i}]"], y_ref=col[f"x_ref[{i}]"],
+    return Signals(t=col["time"], y=y, y_ref=y_ref,
                    u={name: col[f"u[{j + 1}]"] for j, name in enumerate(inputs)},
                    s=np.column_stack([col[f"s[{j + 1}]"] for j in range(m)]), output=output, output_unit=unit,
                    input_units=inputs, complete=rec.complete)

@@ -1,13 +1,14 @@
 """The closed-loop system of a design file's two FMUs (issue: `python build_fmu.py --design designs/NAME.toml`).
 
-A design of size (n, m) gives a controller FMU dist/NAME.fmu (inputs x[i], x_ref[i], dx_ref[i]; outputs u[j],
+A design of size (n, m) gives a controller FMU dist/NAME.fmu (inputs x[i], x_ref[i], dx_ref[i], r[j]; outputs u[j],
 u_eq[j], u_sw[j], u_fuzzy[j], s[j], phi[j]) and a plant FMU dist/NAME_plant.fmu (inputs u[j], w[i]; outputs x[i],
 dx[i]), FMI 2.0 structured names, 1-based. `design_system` wires them:
 
     plant.x[i] -> controller.x[i]           controller.u[j] -> plant.u[j]
     x_ref[i] -> controller.x_ref[i]         dx_ref[i] -> controller.dx_ref[i]         w[i] -> plant.w[i]
 
-evaluated plant first (x is the plant's state: no direct feedthrough), then the controller, whose u reaches the
+or, for a design that tracks outputs ([tracking] mode "output" or "model": the FMU makes its own x_ref from r and
+does not read x_ref, dx_ref), `r[j] -> controller.r[j]` in place of the x_ref and dx_ref inputs; evaluated plant first (x is the plant's state: no direct feedthrough), then the controller, whose u reaches the
 plant before it steps. The plant communicates every `plant_period`, the controller every `controller_period` (an
 integer multiple). Recorded: time, the exogenous signals, x[i] and every controller output. The plant's dx[i]
 depends on u directly and u arrives after the plant's outputs are read, so it is not recorded (it would be the
@@ -38,10 +39,11 @@ def _indexed(name: str, count: int) -> list[str]:
 
 
 def design_system(name: str, n: int, m: int, plant_period: float, controller_period: float | None = None,
-                  units: Mapping[str, str] | None = None) -> System:
+                  units: Mapping[str, str] | None = None, tracks_outputs: bool = False) -> System:
     """The system of design `name` with n states and m inputs (1 <= m < n). units: optional unit per element
     (x[1], u_eq[2], ...) or per base name (x, x_ref, dx_ref, w, u, u_eq, ...; an element's own comes first) for
-    the recorded columns. ValueError for bad sizes or periods."""
+    the recorded columns. tracks_outputs: the exogenous reference is r[j] -> controller.r[j] (tracking modes
+    "output", "model") instead of x_ref[i], dx_ref[i]. ValueError for bad sizes or periods."""
     if not (isinstance(n, int) and isinstance(m, int) and 1 <= m < n):
         raise ValueError(f"design {name}: sizes n = {n}, m = {m} must satisfy 1 <= m < n")
     controller_period = plant_period if controller_period is None else controller_period
@@ -53,8 +55,10 @@ def design_system(name: str, n: int, m: int, plant_period: float, controller_per
     states, channels = range(1, n + 1), range(1, m + 1)
     connections = [Connection(Port(PLANT, f"x[{i}]"), Port(CONTROLLER, f"x[{i}]")) for i in states]
     connections += [Connection(Port(CONTROLLER, f"u[{j}]"), Port(PLANT, f"u[{j}]")) for j in channels]
+    references = [("r", CONTROLLER, channels)] if tracks_outputs else [("x_ref", CONTROLLER, states),
+                                                                        ("dx_ref", CONTROLLER, states)]
     inputs = [Input(f"{signal}[{i}]", Port(component, f"{signal}[{i}]"))
-              for signal, component in (("x_ref", CONTROLLER), ("dx_ref", CONTROLLER), ("w", PLANT)) for i in states]
+              for signal, component, indices in references + [("w", PLANT, states)] for i in indices]
     columns = [Column("time", "time", "s")]
     columns += [Column(i.signal, i.signal, units.get(i.signal, units.get(i.signal.split("[")[0], "")))
                 for i in inputs]
@@ -64,7 +68,7 @@ def design_system(name: str, n: int, m: int, plant_period: float, controller_per
     return System(
         name=name, step=float(plant_period),
         description=(f"Closed loop of design {name} (n = {n}, m = {m}): plant x -> controller x, controller u -> "
-                     "plant u; x_ref, dx_ref and w are exogenous"),
+                     f"plant u; {'r' if tracks_outputs else 'x_ref, dx_ref'} and w are exogenous"),
         components=(Component(PLANT, f"{name}_plant.fmu", 1, PLANT),
                     Component(CONTROLLER, f"{name}.fmu", int(round(ratio)), CONTROLLER)),
         connections=tuple(connections), inputs=tuple(inputs), columns=tuple(columns),
