@@ -13,8 +13,9 @@
   discretisation of the reference model, x_m from 0);
 * closed loop vs oracle: every design scenario of the design (designs/scenarios/), run on the two FMUs by the
   generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state (and at
-  the oracle's x_ref of the scenario's r, for a design that tracks outputs), and the plant's next state the oracle's exact discretisation (of the deviation model about the design's operating point,
-  x_op and u_op as the oracle reads them from the design file), to 1e-9 (relative).
+  the oracle's x_ref of the scenario's r, for a design that tracks outputs), and the plant's next state the
+  oracle's exact discretisation (of the deviation model about the design's operating point, x_op and u_op as the
+  oracle reads them from the design file), to 1e-9 (relative).
 """
 from __future__ import annotations
 

@@ -216,12 +216,12 @@ class DesignScenario:
                 if table.kind == kind]
 
     def signals(self, times: np.ndarray) -> dict[str, np.ndarray]:
-        """The exogenous signals x_ref[i], dx_ref[i], w[i] over the given times, and r[j] (zero unless the design
-        tracks outputs and [reference] steps r)."""
+        """The exogenous signals x_ref[i], dx_ref[i], w[i] over the given times, and r[j] for a design that tracks
+        outputs (x_ref, dx_ref are then zero: the loop does not wire them, run_design_scenario leaves them out)."""
         n = self.design.n
         out: dict[str, np.ndarray] = {}
         ref, dist = self.raw.reference, self.raw.disturbance
-        for j in range(self.design.m):
+        for j in range(self.design.m if self.tracks_outputs else 0):
             out[f"r[{j + 1}]"] = (np.where(times >= ref.time - 1e-12, ref.r[j], 0.0)
                                   if ref.kind == "step" and ref.r is not None
                                   else np.zeros_like(times))

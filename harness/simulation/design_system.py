@@ -8,9 +8,10 @@ dx[i]), FMI 2.0 structured names, 1-based. `design_system` wires them:
     x_ref[i] -> controller.x_ref[i]         dx_ref[i] -> controller.dx_ref[i]         w[i] -> plant.w[i]
 
 or, for a design that tracks outputs ([tracking] mode "output" or "model": the FMU makes its own x_ref from r and
-does not read x_ref, dx_ref), `r[j] -> controller.r[j]` in place of the x_ref and dx_ref inputs; evaluated plant first (x is the plant's state: no direct feedthrough), then the controller, whose u reaches the
-plant before it steps. The plant communicates every `plant_period`, the controller every `controller_period` (an
-integer multiple). Recorded: time, the exogenous signals, x[i] and every controller output. The plant's dx[i]
+does not read x_ref, dx_ref), `r[j] -> controller.r[j]` in place of the x_ref and dx_ref inputs; evaluated plant
+first (x is the plant's state: no direct feedthrough), then the controller, whose u reaches the plant before it
+steps. The plant communicates every `plant_period`, the controller every `controller_period` (an integer
+multiple). Recorded: time, the exogenous signals, x[i] and every controller output. The plant's dx[i]
 depends on u directly and u arrives after the plant's outputs are read, so it is not recorded (it would be the
 derivative at the previous sample's u).
 
