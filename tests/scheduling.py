@@ -57,7 +57,7 @@ COST = {
     "test_plant_me.py": 4, "test_linearize.py": 5,
     # the installed tool (a wheel into a fresh venv, once per module), files anywhere, the README's commands
     "test_install.py": 47, "test_files_anywhere.py": 37, "test_docs_commands.py": 20, "test_report_html.py": 10,
-    "test_design_names.py": 15, "test_design_tracking.py": 50,
+    "test_design_names.py": 15, "test_design_tracking.py": 55,
     "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
     "test_accept_scenario.py": 8,
     "test_reaching_laws.py": 27,

@@ -108,8 +108,8 @@ def test_accept_design_feeds_r(built: Path, harness, mode: str) -> None:
 @pytest.mark.parametrize("mode", list(TRACKING))
 def test_run_design_step_of_r(built: Path, tmp_path: Path, mode: str) -> None:
     """`run-design` of the shipped step of r (designs/examples/tracking/MODE_step.toml): the CSV has r[j] and y[j]
-    (and no x_ref: the FMU makes its own), y settles at r, and sample by sample the loop is the oracle's (its law at the oracle's x_ref of r, its exact plant step)
-    to 1e-9. Measured (3 s at 2 ms): |y(3 s) - r| = 8.9e-7 rad (output), 1.8e-6 rad (model), tolerance 1e-4 rad
+    (and no x_ref: the FMU makes its own), y settles at r, and sample by sample the loop is the oracle's (its law
+    at the oracle's x_ref of r, its exact plant step) to 1e-9. Measured (3 s at 2 ms): |y(3 s) - r| = 8.9e-7 rad (output), 1.8e-6 rad (model), tolerance 1e-4 rad
     (1e-3 of |r_j|; a 2 s run leaves 9.8e-5 in mode model, too close to it); sample by sample law 2.1e-14
     (output), 7.2e-13 (model), plant step 5.6e-16."""
     path = EXAMPLES / f"{mode}_step.toml"
@@ -148,3 +148,23 @@ def test_reference_key_must_fit_the_mode(tmp_path: Path, harness) -> None:
                                                 f'design = "{ROOT / "designs" / "two_input.toml"}"'), encoding="utf-8")
     with pytest.raises(InputError, match=r"\[reference\] r: design two_input is in \[tracking\] mode 'state'"):
         load_design_scenario(state)
+
+
+def test_accept_scenario_reads_y(built: Path, tmp_path: Path) -> None:
+    """`accept --scenario`'s criteria read the output of interest y1 = q1_dev against r1 in mode output (the
+    nominal plant, no [sweep]): settling within 1.5 s (measured 1.066 s) and |y1 - r1| below 1e-4 rad from 2.5 s
+    on; a limit of 1e-7 rad fails (measured: the peak |y1 - r1| from 2.5 s is 6.6e-6 rad)."""
+    from harness.reproduction.scenario_accept import design_verdicts
+
+    text = (EXAMPLES / "output_step.toml").read_text(encoding="utf-8")
+    (tmp_path / "two_input_output.toml").write_text(design_text("output"), encoding="utf-8")
+    limits = {}
+    for limit in (1e-4, 1e-7):
+        path = tmp_path / f"accept_{limit:g}.toml"
+        path.write_text(text + f"\n[accept]\nsettling_time_max = 1.5\ntracking_error_max = {limit}\n"
+                        "tracking_error_after = 2.5\n", encoding="utf-8")
+        verdicts, _, _ = design_verdicts(str(path), "design", {}, built / "dist")
+        limits[limit] = {v.criterion.name: (v.value, v.met) for v in verdicts}
+    print(limits)
+    assert all(met for _, met in limits[1e-4].values())
+    assert limits[1e-7]["settling_time"][1] and not limits[1e-7]["tracking_error"][1]

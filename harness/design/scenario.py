@@ -365,13 +365,19 @@ def run_design_scenario(scenario: DesignScenario, dist: Path,
         rec = master.run(times, signals, starts)
     if scenario.plant_fmu is not None and rec.rows:
         _check_initial_state(scenario, system, rec)
-    if scenario.tracks_outputs:  # y = C_y x, from the recorded x (the FMUs have no output y)
+    record_outputs(scenario, rec)
+    return rec
+
+
+def record_outputs(scenario: DesignScenario, rec: Recording) -> None:
+    """Add the columns y[j] = (C_y x)_j (unit-less) to a run of a design that tracks outputs, from its recorded x
+    (the FMUs have no output y); nothing for a design in mode 'state'."""
+    if scenario.tracks_outputs:
         design = scenario.design
         x = np.column_stack([rec.columns[f"x[{i + 1}]"] for i in range(design.n)])
         for j in range(design.m):
             rec.columns[f"y[{j + 1}]"] = x @ design.C_y[j]
             rec.units[f"y[{j + 1}]"] = ""
-    return rec
 
 
 def _check_initial_state(scenario: DesignScenario, system: System, rec: Recording) -> None:

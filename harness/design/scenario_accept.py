@@ -1,7 +1,9 @@
 """What `accept --scenario` reads of a design scenario: its output of interest, its inputs, the criteria of its
 [accept] table, the signals of one run, and the robustness set of its [sweep] over the plant FMU's parameters.
 
-The output of interest is the one state `output_index` names (the first state; the single place that chooses it).
+The output of interest is the one state `output_index` names (the first state; the single place that chooses it),
+or for a design that tracks outputs ([tracking] mode 'output' or 'model') the output y_j = (C_y x)_j it names,
+against r_j (DesignScenario.tracked).
 """
 from __future__ import annotations
 
@@ -17,8 +19,8 @@ from harness.simulation.master import Recording
 
 
 def output_index(scenario: DesignScenario) -> int:
-    """The index (0-based) of the state the criteria read: the scenario's output of interest ([scenario] output,
-    default the first state)."""
+    """The index (0-based) of the state (or of y_j, for a design that tracks outputs) the criteria read: the
+    scenario's output of interest ([scenario] output, default the first)."""
     return scenario.output
 
 

@@ -88,7 +88,7 @@ def paper_verdicts(scenario_ref: str, controller: str, params: str | None, items
 def design_verdicts(scenario_ref: str, controller: str, overrides: dict[str, float | int],
                     dist: Path) -> tuple[list[Verdict], dict[str, float], dict[str, str]]:
     """The verdicts of a design scenario, the nominal values of its swept parameters and the run's properties."""
-    from harness.design.scenario import design_system, load_design_scenario
+    from harness.design.scenario import design_system, load_design_scenario, record_outputs
     from harness.design.scenario_accept import robustness_set, run_signals, scenario_criteria
     from harness.simulation.master import Master
 
@@ -109,12 +109,15 @@ def design_verdicts(scenario_ref: str, controller: str, overrides: dict[str, flo
     run = scenario.raw.scenario
     times = scenario.times()
     verdicts = []
-    with Master.load(design_system(scenario.design, run.plant_step, run.controller_period), dist) as master:
+    system = design_system(scenario.design, run.plant_step, run.controller_period)
+    signals = {name: values for name, values in scenario.signals(times).items() if name in system.signals}
+    with Master.load(system, dist) as master:
         for plant in plants:
             starts = scenario.start_values()
             starts["plant"].update(plant.params)
             starts["controller"].update(overrides)
-            rec = master.run(times, scenario.signals(times), starts)
+            rec = master.run(times, signals, starts)
+            record_outputs(scenario, rec)  # y = C_y x of a design that tracks outputs
             verdicts += [Verdict(c, plant, v) for c, v in
                          evaluate(criteria, run_signals(scenario, rec), _after(scenario.raw.accept))]
     props = {"scenario": str(scenario.path), "controller": controller, "plants": str(len(plants))}
