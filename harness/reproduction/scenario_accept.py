@@ -89,7 +89,7 @@ def paper_verdicts(scenario_ref: str, controller: str, params: str | None, items
 def design_verdicts(scenario_ref: str, controller: str, overrides: dict[str, float | int],
                     dist: Path) -> tuple[list[Verdict], dict[str, float], dict[str, str]]:
     """The verdicts of a design scenario, the nominal values of its swept parameters and the run's properties."""
-    from harness.design.scenario import load_design_scenario, scenario_system
+    from harness.design.scenario import load_design_scenario, record_outputs, scenario_system
     from harness.design.scenario_accept import robustness_set, run_signals, scenario_criteria
     from harness.simulation.master import Master
 
@@ -118,6 +118,7 @@ def design_verdicts(scenario_ref: str, controller: str, overrides: dict[str, flo
             starts["plant"].update(plant.params)
             starts["controller"].update(overrides)
             rec = master.run(times, signals, starts)
+            record_outputs(scenario, rec)  # y = C_y x of a design that tracks outputs
             verdicts += [Verdict(c, plant, v) for c, v in
                          evaluate(criteria, run_signals(scenario, rec), _after(scenario.raw.accept))]
     props = {"scenario": str(scenario.path), "controller": controller, "plants": str(len(plants))}
