@@ -144,3 +144,59 @@ def test_an_fmu_without_model_exchange_or_settable_states_is_refused(tmp_path: P
                  str(out)]) == 2
     assert "nothing is not a Real parameter or input" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_directional_derivatives_are_used_where_the_fmu_declares_them(tmp_path: Path, monkeypatch, capsys) -> None:
+    """The route for an FMU that declares directional derivatives (the hydraulic axis declares none): MEPlant is
+    made to claim them and answers fmi2GetDirectionalDerivative's question (d derivatives / d one known, in the order
+    of the value references asked for) by its own central differences, as such an FMU would with exact ones; the
+    skeleton says which method made it and its A, B are the analytic Jacobian to 1e-6, as by the default route. The
+    fmpy calls themselves (FMU2Model/FMU3Model.getDirectionalDerivative) take unknowns, knowns and seeds as
+    harness/simulation/me_plant.py passes them (fmpy 0.3.32)."""
+    from fmpy import read_model_description
+
+    from harness.simulation import me_plant
+
+    description = read_model_description(str(FMUS[2]))
+    derivative_vrs = [d.variable.valueReference for d in description.derivatives]  # the FMU's state order
+    original_init, original_derivatives = me_plant.MEPlant.__init__, me_plant.MEPlant.derivatives
+    asked: list[int] = []
+
+    def init(self, *args, **kwargs) -> None:
+        original_init(self, *args, **kwargs)
+        self.directional = True
+
+    def derivatives(self, x, input_vrs, u):
+        self.last = (np.array(x, dtype=float), list(input_vrs), np.array(u, dtype=float))
+        return original_derivatives(self, x, input_vrs, u)
+
+    def directional(self, unknown_vrs, known_vr):
+        asked.append(known_vr)
+        x, input_vrs, u = self.last
+        state_vrs = [d.variable.derivative.valueReference for d in description.derivatives]
+
+        def f(delta: float) -> np.ndarray:
+            xs, us = x.copy(), u.copy()
+            if known_vr in state_vrs:
+                k = state_vrs.index(known_vr)
+                xs[k] += delta
+            else:
+                us[input_vrs.index(known_vr)] += delta
+            return original_derivatives(self, xs, input_vrs, us)
+
+        value = x[state_vrs.index(known_vr)] if known_vr in state_vrs else u[input_vrs.index(known_vr)]
+        h = 1e-6 * max(1.0, abs(value))
+        column = (f(h) - f(-h)) / (2 * h)
+        original_derivatives(self, x, input_vrs, u)  # back at the operating point
+        return column[[derivative_vrs.index(vr) for vr in unknown_vrs]]
+
+    monkeypatch.setattr(me_plant.MEPlant, "__init__", init)
+    monkeypatch.setattr(me_plant.MEPlant, "derivatives", derivatives)
+    monkeypatch.setattr(me_plant.MEPlant, "directional_derivative", directional)
+    code, out = linearize(tmp_path, "--inputs", "u,F_ext", "--at", "x=0.2", "--at", "v=5e-4", "--at", "p_L=3e6",
+                          "--at", "u=2")
+    assert code == 0 and len(asked) == 5  # one call per state and per input
+    assert "directional derivatives" in out.read_text()
+    plant = tomllib.loads(out.read_text())["plant"]
+    a, b = jacobian_of_the_equations(0.2, 5e-4, 3e6, 2.0)
+    assert np.allclose(plant["A"], a, rtol=1e-6, atol=0) and np.allclose(plant["B"], b, rtol=1e-6, atol=0)
