@@ -63,6 +63,7 @@ COST = {
     "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
     "test_accept_scenario.py": 8,
     "test_reaching_laws.py": 27,
+    "test_cli_startup.py": 1,
 }
 
 
@@ -79,6 +80,7 @@ QUICK = (
     "test_design_scenarios.py::*", "test_plant_fmu.py::test_initial_state_balances_static_load*",
     "test_plant_fmu.py::test_output_a_*", "test_plant_fmu.py::test_end_stop*", "test_plant_fmu.py::test_model_*",
     "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]", "test_robust_set.py::*",
+    "test_cli_startup.py::*",
 )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from harness import paths
@@ -20,6 +21,41 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         usage = " ".join(self.format_usage().split())
         self.exit(2, f"error: {message} ({usage})\n")
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        """argparse's, then every AllByDefault option not given set to all its names."""
+        namespace, rest = super().parse_known_args(args, namespace)
+        for action in self._actions:
+            if isinstance(action, AllByDefault) and getattr(namespace, action.dest, None) is None:
+                setattr(namespace, action.dest, ",".join(action.every()))
+        return namespace, rest
+
+
+class _Joined:
+    """The names of a callable, ", "-joined when first formatted (str)."""
+
+    def __init__(self, names: Callable[[], list[str]]) -> None:
+        self._names = names
+
+    def __str__(self) -> str:
+        return ", ".join(self._names())
+
+
+class AllByDefault(argparse.Action):
+    """`--option A,B,...`: a comma-separated subset of the names `names()` gives, all of them (","-joined) when the
+    option is not given. names() is called only when needed, after its command parsed without the option or when
+    its help is printed (as %(names)s), never when the parser is built: so building every command's parser (each
+    call, --help, a rejected option) stays free of the import the names need (the study's variants come from
+    harness.study.space, which imports scipy), and a new name needs no change here."""
+
+    def __init__(self, option_strings: list[str], dest: str, names: Callable[[], list[str]], **kwargs) -> None:
+        super().__init__(option_strings, dest, default=None, **kwargs)
+        self.names = _Joined(names)
+        self.every = names
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values,
+                 option_string: str | None = None) -> None:
+        setattr(namespace, self.dest, values)
 
 
 def positive_int(text: str) -> int:

@@ -5,8 +5,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from harness import paths
 from harness.cli import period
 from harness.cli.common import dist_option
@@ -30,6 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from harness.design.summary import summary  # here, not at the top: scipy's import is for this command only
     from harness.design.synthesis import load_design
 

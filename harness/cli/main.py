@@ -10,7 +10,9 @@ The FMUs are found in the folder given by `--dist DIR`, else by the environment 
 `dist/` of the checkout or the prebuilt FMUs of the installed package (harness/paths.py); a missing dist/*.fmu of
 the checkout is built first, with a note. Every scenario, design or wiring file is named by path (relative to the
 working directory; inside a file, relative to that file) or by the name of a shipped one.
-The command modules import the simulation modules only inside the commands, after `--dist` has been applied.
+The command modules import the simulation modules only inside the commands, after `--dist` has been applied;
+numpy, scipy, pandas, fmpy and pydantic too, so that building the parser (every call, --help, a rejected option)
+imports none of them (tests/test_cli_startup.py).
 """
 from __future__ import annotations
 

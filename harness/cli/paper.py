@@ -9,11 +9,11 @@ from harness import paths
 from harness.cli.common import (DEFAULT_OUT, add_engine_options, choice_options, dist_option, ensure_fmus,
                                 format_metrics, positive_int)
 from harness.errors import InputError
-from harness.simulation.fmu import use_fmi_version
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from harness.reproduction.validate import validate
+    from harness.simulation.fmu import use_fmi_version
 
     use_fmi_version(args.fmi)
     if args.fmi == 3:  # the native batch runner loads the FMI 2.0 binaries: sweeps by the Python master instead
@@ -28,6 +28,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from harness.inputs.run_settings import resolve_run
     from harness.output.results import write_run
     from harness.inputs.scenarios import load_scenario
+    from harness.simulation.fmu import use_fmi_version
 
     use_fmi_version(args.fmi)
     scenario = load_scenario(args.scenario)

@@ -12,11 +12,14 @@ import argparse
 import math
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from harness.design.synthesis import Design
 from harness.errors import InputError
+
+if TYPE_CHECKING:  # numpy and the design module (scipy) are imported by the functions that use them
+    import numpy as np
+
+    from harness.design.synthesis import Design
 
 
 def _positive_seconds(text: str) -> float:
@@ -57,6 +60,8 @@ def add_options(p: argparse.ArgumentParser) -> None:
 
 
 def _s0(text: str, m: int) -> np.ndarray:
+    import numpy as np
+
     try:
         values = np.array([float(v) for v in text.split(",")])
     except ValueError:
@@ -71,6 +76,8 @@ def scenario_s0(design: Design) -> tuple[np.ndarray, str] | None:
     """s(0) = C (x0 - x_ref(0)) of the first design scenario (designs/scenarios/*.toml, by name) whose design file
     is this one; None if there is none. Scenario files that cannot be read are skipped (they are not this design's
     to check)."""
+    import numpy as np
+
     from harness.design.scenario import DESIGNS, SCENARIOS, load_design_scenario
 
     for path in sorted(SCENARIOS.glob("*.toml")):

@@ -6,9 +6,8 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from harness.cli.common import dist_option, ensure_fmus
+from harness.cli.common import AllByDefault, dist_option, ensure_fmus
 from harness.errors import InputError
-from harness.study import space
 
 DEFAULT_OUT = Path("out") / "study"
 DEFAULT_SEED = 2001
@@ -33,6 +32,14 @@ def cmd_study(args: argparse.Namespace) -> int:
     return parts.explore(args)
 
 
+def _variants() -> list[str]:
+    """The names of --variants, from harness.study.space (imported only when `study` runs or its help is printed:
+    it imports scipy)."""
+    from harness.study import space
+
+    return list(space.VARIANTS)
+
+
 def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], int] = int) -> None:
     """Register the `study` sub-command (positive_int: the CLI's argparse type for counts >= 1)."""
     p = sub.add_parser("study", parents=[dist_option()],
@@ -48,8 +55,7 @@ def add_parser(sub: argparse._SubParsersAction, positive_int: Callable[[str], in
                         "input gain; the other parameters nominal) cut by the matching bound |E| <= epsilon of (3b) "
                         "(robust then means on these too) and on the box's 2 corners outside that bound (judged "
                         "apart: designs.csv robust_on_box_corners)")
-    p.add_argument("--variants", default=",".join(space.VARIANTS), help="comma-separated subset of "
-                   + ", ".join(space.VARIANTS))
+    p.add_argument("--variants", action=AllByDefault, names=_variants, help="comma-separated subset of %(names)s")
     p.add_argument("--scenarios", default="free_motion,digging")
     p.add_argument("--periods", default="1ms,10ms")
     p.add_argument("--points", type=int, default=24, help="rule-check: slopes per (period, E)")
