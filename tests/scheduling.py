@@ -38,32 +38,36 @@ SHARED_TESTS = {
 #: Files whose tests are distributed one by one.
 SPLIT = ("test_bad_input.py", "test_c_robustness.py", "test_fmi3_robustness.py", "test_design_robustness.py",
          "test_design_files.py")
-#: Expected seconds per unit (a file, a SHARED unit, or a test id pattern of a split file), measured on the
-#: loaded 2-core machine: the order in which the units start. Units not listed start after these, in collection
-#: order.
+#: Expected seconds per unit (a file, a SHARED unit, or a test id pattern of a split file; the first pattern that
+#: matches counts): the order in which the units start. Measured from a fresh clone (the build cache cold, so that
+#: the test that first asks for a cached build carries it) by `make test` with --durations=0 on the 2-core machine
+#: under another job's load (load average about 3.5): a unit's setup, call and teardown times added up. Units not
+#: listed (each under 5 s) start after these, in collection order.
 COST = {
-    "test_report.py": 110, "test_plant_fmu.py": 70, "test_theorems.py": 60, "claims_validation": 50,
-    "test_fmi3.py": 50, "wine": 50, "test_design_files.py::test_accept_a_design_fmu_against_its_design_file": 45,
-    "test_bench.py": 45, "test_design_files.py::test_design_builds_both_fmus": 40, "test_win64.py": 40,
-    "test_study.py": 40, "test_distributed.py": 40, "test_fmi3_designs.py": 40, "test_accept.py": 40,
-    "test_master_equivalence.py": 35, "test_native.py": 25, "test_c_robustness.py::test_robustness_asan_ubsan*": 25,
-    "test_ssp_container.py": 20, "test_sensors_robustness.py": 20, "test_cli.py": 20, "test_build.py": 20,
-    "test_study_rule.py": 20, "test_c_robustness.py::test_fuzz*": 15, "test_source_rebuild.py": 15,
-    "test_design_files.py::test_design_command": 15, "test_c_robustness.py::test_robustness_valgrind*": 10,
-    "test_fmi3_robustness.py::test_fmi3_robustness_valgrind*": 10, "test_fmi3_robustness.py::test_fuzz_fmi3*": 8,
-    "test_fmi3_robustness.py::test_fmi3_robustness_asan_ubsan*": 8, "test_design_robustness.py::test_fuzz_design*": 8,
-    "test_bad_input.py::test_missing_fmu_is_rebuilt_with_a_note": 15, "test_design_oracle.py": 10,
-    "test_operating_point.py": 20, "test_load_frequency_area.py": 5,
-    "test_plant_me.py": 4, "test_linearize.py": 5,
-    # the installed tool (a wheel into a fresh venv, once per module), files anywhere, the README's commands
-    "test_install.py": 47, "test_files_anywhere.py": 37, "test_docs_commands.py": 20, "test_report_html.py": 10,
-    "test_design_names.py": 15,
-    "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6, "test_arm_walkthrough.py": 55,
-    "test_design_names.py": 15, "test_design_tracking.py": 55,
-    "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
-    "test_accept_scenario.py": 8,
-    "test_reaching_laws.py": 27,
-    "test_cli_startup.py": 1,
+    "test_report.py": 94, "test_plant_fmu_loop.py": 71, "test_files_anywhere.py": 55, "test_design_tracking.py": 53,
+    "test_install.py": 52, "test_fmi3.py": 51, "test_arm_walkthrough.py": 44,
+    "test_design_robustness.py::test_fuzz_design[[]fuzz_laws[]]": 43, "test_bench.py": 41, "test_docs_commands.py": 40,
+    "test_accept.py": 39, "test_fmi3_designs.py": 38, "test_sensors_robustness.py": 35, "test_theorems.py": 35,
+    "test_c_robustness.py::test_fuzz[[]axis_sensors[]]": 31, "test_c_robustness.py::test_fuzz[[]hydraulic_axis[]]": 29,
+    "test_distributed.py": 28, "test_design_files.py::test_accept_a_design_fmu_against_its_design_file": 28,
+    "test_plant_fmu.py": 27, "test_design_robustness.py::test_fuzz_design[[]fuzz_two_input[]]": 25, "wine": 25,
+    "test_c_robustness.py::test_robustness_asan_ubsan[[]fsmc[]]": 24, "claims_validation": 23,
+    "test_master_equivalence.py": 23, "test_reaching_laws.py": 22,
+    "test_design_files.py::test_design_builds_both_fmus": 22, "test_cli.py": 21,
+    "test_fmi3_robustness.py::test_fuzz_fmi3*": 20,
+    "test_design_robustness.py::test_fuzz_design[[]fuzz_two_input_plant[]]": 19, "test_report_html.py": 18,
+    "test_c_robustness.py::test_fuzz[[]fsmc[]]": 16, "test_design_robustness.py::test_fuzz_design[[]excavator[]]": 15,
+    "test_operating_point.py": 13, "test_build.py": 13, "test_native.py": 13, "test_ssp_container.py": 13,
+    "test_design_names.py": 12, "test_bad_input.py::test_missing_fmu_is_rebuilt_with_a_note": 12,
+    "test_c_robustness.py::test_fuzz[[]load_frequency_area[]]": 11,
+    "test_design_robustness.py::test_fuzz_design[[]excavator_plant[]]": 11, "test_design_vs_oracle.py": 10,
+    "test_skip_policy.py": 10, "test_design_oracle.py": 10, "test_period_check.py": 9,
+    "test_c_robustness.py::test_robustness_valgrind[[]hydraulic_axis[]]": 9, "test_figures.py": 8,
+    "test_bad_input.py::test_output_that_cannot_be_written_is_one_line[[]args1[]]": 8, "test_native_sanitized.py": 7,
+    "test_design_files.py::test_design_command": 7, "test_period_rule.py": 7, "test_source_rebuild.py": 6,
+    "test_study.py": 6, "test_c_robustness.py::test_robustness_valgrind[[]axis_sensors[]]": 5,
+    "test_c_robustness.py::test_variable_table_matches_model_description*": 5, "test_other_importer.py": 5,
+    "test_win64.py": 5, "test_cli_startup.py": 1, "test_scheduling.py": 1,
 }
 
 
@@ -80,7 +84,7 @@ QUICK = (
     "test_design_scenarios.py::*", "test_plant_fmu.py::test_initial_state_balances_static_load*",
     "test_plant_fmu.py::test_output_a_*", "test_plant_fmu.py::test_end_stop*", "test_plant_fmu.py::test_model_*",
     "test_fmi3.py::test_harness_paper_scenarios_bit_identical[[]fsmc-free_motion[]]", "test_robust_set.py::*",
-    "test_cli_startup.py::*",
+    "test_cli_startup.py::*", "test_scheduling.py::*",
 )
 
 
