@@ -30,28 +30,29 @@ class Parser(argparse.ArgumentParser):
                 setattr(namespace, action.dest, ",".join(action.every()))
         return namespace, rest
 
-
-class _Joined:
-    """The names of a callable, ", "-joined when first formatted (str)."""
-
-    def __init__(self, names: Callable[[], list[str]]) -> None:
-        self._names = names
-
-    def __str__(self) -> str:
-        return ", ".join(self._names())
+    def format_help(self) -> str:
+        """argparse's, with the names of every AllByDefault option in its help."""
+        for action in self._actions:
+            if isinstance(action, AllByDefault):
+                action.fill_help()
+        return super().format_help()
 
 
 class AllByDefault(argparse.Action):
     """`--option A,B,...`: a comma-separated subset of the names `names()` gives, all of them (","-joined) when the
     option is not given. names() is called only when needed, after its command parsed without the option or when
-    its help is printed (as %(names)s), never when the parser is built: so building every command's parser (each
-    call, --help, a rejected option) stays free of the import the names need (the study's variants come from
-    harness.study.space, which imports scipy), and a new name needs no change here."""
+    its help is printed (the help's %(names)s: the names, ", "-joined), never when the parser is built: so building
+    every command's parser (each call, --help, a rejected option) stays free of the import the names need (the
+    study's variants come from harness.study.space, which imports scipy), and a new name needs no change here."""
 
-    def __init__(self, option_strings: list[str], dest: str, names: Callable[[], list[str]], **kwargs) -> None:
-        super().__init__(option_strings, dest, default=None, **kwargs)
-        self.names = _Joined(names)
-        self.every = names
+    def __init__(self, option_strings: list[str], dest: str, names: Callable[[], list[str]], help: str,
+                 **kwargs) -> None:
+        super().__init__(option_strings, dest, default=None, help=help.replace("%(names)s", "its names"), **kwargs)
+        self.every, self.template = names, help
+
+    def fill_help(self) -> None:
+        """The help with the names in it (Parser.format_help calls this first)."""
+        self.help = self.template.replace("%(names)s", ", ".join(self.every()))
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values,
                  option_string: str | None = None) -> None:
