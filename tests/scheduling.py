@@ -62,7 +62,7 @@ COST = {
     "test_design_names.py": 15, "test_design_tracking.py": 55,
     "test_plant_fmu_loop.py": 80, "test_plant_fmu_bad_input.py": 6,
     "test_accept_scenario.py": 8,
-    "test_reaching_laws.py": 27,
+    "test_reaching_laws.py": 27, "test_study_laws.py": 6,
 }
 
 

@@ -168,10 +168,11 @@ def test_designs_table_judges_matched_vertices_and_box_corners_apart() -> None:
                          "plant": p.plant, "kind": p.kind, "box_corner": p.box_corner, "E": p.E,
                          **{f: np.nan for f in space.RANGES}, "k_eff": 1e-3, "fuzzy_mode": 0,
                          "u_total_variation": 100.0 if fail else 1.0, "u_hf_power_fraction": 0.0, "iae": 0.1,
-                         "settling_time": 1.0, "failed": fail, "rule_stable": True,
+                         "settling_time": 1.0, "failed": fail, "failed_bounded": fail, "rule_stable": True,
                          "outcome": "end stop" if fail else "converged"})
     designs = run.designs_table(pd.DataFrame(rows)).set_index("design")
     assert designs["robust"].tolist() == [True, False, True]
+    assert designs["robust_bounded"].tolist() == [True, False, True]
     assert designs["robust_on_matched_vertices"].tolist() == [True, False, True]
     assert designs["robust_on_box_corners"].tolist() == [False, False, True]
     assert designs["robust_without_vertices"].tolist() == [True, True, True]
@@ -268,8 +269,13 @@ def test_native_and_python_engines_give_the_same_metrics() -> None:
 def test_points_for_gives_the_fewest_points_that_make_at_least_the_runs_asked(runs: int) -> None:
     """--runs N is a floor: the planned study (references included) has at least N runs, and one design point per
     variant fewer would have fewer than N (unless one point is already the least)."""
-    variants, cells, plants = 5, 4, 3
-    per_point, refs = cells * plants, len(space.REFERENCES) * cells * plants
-    points = points_for(runs, variants, cells, plants)
+    names, cells, plants = ["smc", "fsmc", "fsmc_sgn", "fsmc24", "super_twisting"], 4, 3
+    variants = len(names)
+    refs = sum(variant in names for variant, _ in space.REFERENCES.values()) * cells * plants
+    assert refs == 5 * cells * plants  # the paper variants' four settings and the super-twisting centre
+    per_point = cells * plants
+    points = points_for(runs, names, cells, plants)
     assert refs + points * variants * per_point >= runs
     assert points == 1 or refs + (points - 1) * variants * per_point < runs
+    plan = run.plan(points, 1, names, ("1ms", "10ms"), ("free_motion", "digging"), 2)
+    assert len(plan.specs) == refs + points * variants * per_point

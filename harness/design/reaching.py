@@ -112,6 +112,17 @@ def check_discrete(path: Path, A: np.ndarray, B: np.ndarray, C: np.ndarray, T_s:
                     f"{RCOND_MIN:g}): the discrete reaching law does not exist")
 
 
+def discrete_closed_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, q: np.ndarray, T_s: float) -> np.ndarray:
+    """The eigenvalues of the discrete law's linear closed loop on the nominal model (x_ref = 0, the sw term left
+    out): x_k+1 = Phi x_k + Gamma u_k with u_k = (C Gamma)^-1 ((I - diag(q) T_s) C - C Phi) x_k. m of them are
+    1 - q_j T_s (the reaching of s); the other n - m are the zeros of C (zI - Phi)^-1 Gamma, the sampled dynamics
+    on s = 0, which the law does not place: outside the unit circle the loop is unstable whatever q and eps are."""
+    Phi, Gamma = discrete_model(A, B, T_s)
+    m = B.shape[1]
+    gain = np.linalg.solve(C @ Gamma, (np.eye(m) - np.diag(q) * T_s) @ C - C @ Phi)
+    return np.linalg.eigvals(Phi + Gamma @ gain)
+
+
 def quasi_sliding_band(q: np.ndarray, eps: np.ndarray, T_s: float) -> np.ndarray:
     """The discrete law's band eps_j T_s / (1 - q_j T_s): once |s_j| is inside, it stays (nominal plant, sgn)."""
     return eps * T_s / (1.0 - q * T_s)

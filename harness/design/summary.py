@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from harness.design.reaching import quasi_sliding_band
+from harness.design.reaching import discrete_closed_loop, quasi_sliding_band
 from harness.design.synthesis import Design
 from harness.design.uncertainty import UncertainModel
 
@@ -47,6 +47,13 @@ def reaching_law_text(design: Design) -> list[str]:
     if law == "discrete":
         band = quasi_sliding_band(r["q"], r["eps"], design.T_s)
         lines.append(f"  T_s = {design.T_s:g}; quasi-sliding band eps_j T_s / (1 - q_j T_s) = {band.tolist()}")
+        poles = discrete_closed_loop(design.A, design.B, design.C, r["q"], design.T_s)
+        radius = float(np.max(np.abs(poles)))
+        lines.append("  closed loop on the nominal model (the m reaching poles 1 - q_j T_s and the sampled zeros): "
+                     + ", ".join(f"{z:.6g}" for z in sorted(poles, key=abs)))
+        if radius >= 1.0:
+            lines.append(f"  WARNING: a sampled zero of C (zI - Phi)^-1 Gamma lies outside the unit circle (|z| = "
+                         f"{radius:.4g}): the discrete law is unstable at T_s = {design.T_s:g} on this surface")
     return lines
 
 

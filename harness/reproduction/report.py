@@ -270,9 +270,10 @@ def study_lines() -> list[str]:
     from harness.paths import ROOT
 
     path = ROOT / STUDY_SUMMARY
-    head = ["## Where does the fuzzy term beat SMC? The design-space study", "",
+    head = ["## Where does the fuzzy term beat SMC, and the other sliding-mode laws? The design-space study", "",
             "The full study (at least 10,000 closed-loop runs over phi_bl, u_Fm, sigma_phi and gamma_m for SMC and the "
-            "FSMC laws, at 1 ms and 10 ms, free motion and digging, on the nominal plant, the +-30 % draws with the "
+            "FSMC laws, and over the parameters of the constant-rate and exponential-rate reaching laws with a boundary "
+            "layer, super-twisting and the discrete-time reaching law, on the paper's surface (32), at 1 ms and 10 ms, free motion and digging, on the nominal plant, the +-30 % draws with the "
             "largest and smallest input-gain error and the 6 vertices of the plants the design assumes in K_v and C_d (the +-30 % box "
             "cut by the matching bound |E| <= 0.3 of (3b); the box's 2 corners outside it, E = -0.51 and +0.69, judged "
             "apart) runs by its own command; its summary is kept in "

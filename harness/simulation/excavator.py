@@ -46,6 +46,15 @@ class RunResult:
     error: str | None = None
 
 
+def parameter_set(system: System, controller: str) -> dict[str, dict]:
+    """The start values per component of the system's controller choice `controller` (its [parameter_sets]);
+    InputError naming the system's choices for an unknown one."""
+    if controller not in system.parameter_sets:
+        raise InputError(f"unknown controller '{controller}' for system {system.name}; choose one of "
+                         f"{', '.join(system.parameter_sets)}")
+    return {name: dict(values) for name, values in system.parameter_sets[controller].items()}
+
+
 def scenario_signals(scenario: Scenario) -> dict:
     """The exogenous signals of the excavator system over scenario.times(): x_ref, v_ref, a_ref, F_ext."""
     times = scenario.times()
@@ -110,15 +119,14 @@ class ClosedLoop:
             controller_params: Mapping[str, float] | None = None) -> RunResult:
         """Run one scenario. Bad parameters raise InputError; an FMI failure mid-run returns the rows recorded so far
         with complete=False and the error."""
-        if controller not in CONTROLLERS:
-            raise InputError(f"unknown controller '{controller}'; choose one of {', '.join(CONTROLLERS)}")
+        master = self.master_for(scenario)
+        chosen = parameter_set(master.system, controller)
         plant_params = dict(plant_params or {})
         controller_params = dict(controller_params or {})
-        master = self.master_for(scenario)
         start = scenario_start_values(scenario, master.system)
         overrides = {PLANT: plant_params, CONTROLLER: controller_params}
         for name in master.system.names:
-            start[name] = {**CONTROLLERS[controller].get(name, {}), **start.get(name, {}), **overrides.get(name, {})}
+            start[name] = {**chosen.get(name, {}), **start.get(name, {}), **overrides.get(name, {})}
         periods = {name: scenario.controller_period for name in SAMPLED if name in master.system.names}
         recording = master.run(scenario.times(), scenario_signals(scenario), start, step=scenario.plant_step,
                                periods=periods)
@@ -135,4 +143,4 @@ def run_scenario(scenario: Scenario, controller: str = "fsmc", plant_params: Map
         return loop.run(scenario, controller, plant_params, controller_params)
 
 
-__all__ = ["ClosedLoop", "RunResult", "run_scenario", "COLUMNS", "UNITS", "CONTROLLERS", "SYSTEM", "FmuCallError"]
+__all__ = ["ClosedLoop", "RunResult", "run_scenario", "parameter_set", "COLUMNS", "UNITS", "CONTROLLERS", "SYSTEM", "FmuCallError"]

@@ -32,7 +32,7 @@ from fmpy import read_model_description
 
 from harness.errors import HarnessError, InputError
 from harness import paths
-from harness.simulation.excavator import (CONTROLLER, CONTROLLERS, DIST, PLANT, SAMPLED, SYSTEM, scenario_signals,
+from harness.simulation.excavator import (CONTROLLER, DIST, PLANT, SAMPLED, SYSTEM, parameter_set, scenario_signals,
                      scenario_start_values)
 from harness.analysis.metrics import METRIC_UNITS
 from harness.simulation.native_plan import Plan, build_plan
@@ -197,14 +197,13 @@ def _call(plan: Plan, native: NativeSystem, starts: Sequence[Mapping[str, Mappin
 def excavator_starts(scenario: Scenario, controller: str, param_set: Mapping[str, Mapping[str, float]]) -> dict:
     """Start values per component in the Python master's order: the controller's parameter set, the scenario's
     table, the run's overrides ({"plant": {...}, "controller": {...}}), then each exogenous input at t_0."""
-    if controller not in CONTROLLERS:
-        raise InputError(f"unknown controller '{controller}'; choose one of {', '.join(CONTROLLERS)}")
+    system = named_system(scenario.system) if scenario.system != SYSTEM.name else SYSTEM
+    chosen = parameter_set(system, controller)
     unknown = set(param_set) - {PLANT, CONTROLLER}
     if unknown:
         raise InputError(f"parameter set: unknown component(s) {', '.join(sorted(unknown))}; use plant, controller")
-    system = named_system(scenario.system) if scenario.system != SYSTEM.name else SYSTEM
     table = scenario_start_values(scenario, system)
-    start = {name: {**CONTROLLERS[controller].get(name, {}), **table.get(name, {}), **param_set.get(name, {})}
+    start = {name: {**chosen.get(name, {}), **table.get(name, {}), **param_set.get(name, {})}
              for name in system.names}
     return with_exogenous(system, scenario_signals(scenario), start)
 
@@ -244,8 +243,7 @@ def run_batch(scenario: Scenario, controller: str, param_sets: Sequence[Mapping[
     native = native_system(dist, scenario.system)
     asked = list(range(len(param_sets))) if traces is True else ([] if traces is False else sorted(set(traces)))
     starts, problems = [], {}
-    if controller not in CONTROLLERS:
-        raise InputError(f"unknown controller '{controller}'; choose one of {', '.join(CONTROLLERS)}")
+    parameter_set(native.system, controller)
     for i, params in enumerate(param_sets):
         try:
             start = excavator_starts(scenario, controller, params)

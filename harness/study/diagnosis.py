@@ -4,7 +4,8 @@ bins, a one-parameter threshold classifier, and the rule's prediction for each d
 A draw's outcome (classify_outcome): 'end_stop' (x within END_STOP_MARGIN of 0 or L), 'oscillating' (tail_flip_share
 above OSCILLATION_SHARE), 'slow' (tail_max_error above SLOW_ERROR: still far from the reference in the second half
 of a segment), 'unsettled' (settling_time infinite), 'incomplete', else 'stable'. 'incomplete', 'end_stop' and
-'oscillating' are the failures (FAILED); 'slow' and 'unsettled' are stable but poor tracking.
+'oscillating' are the failures (FAILED); 'slow' and 'unsettled' are stable but poor tracking. The bounded reading
+(bounded_failure) does not count an oscillation whose position error stays within BOUNDED_ERROR.
 """
 from __future__ import annotations
 
@@ -26,6 +27,10 @@ OSCILLATION_SHARE = 0.2
 #: segment.
 SLOW_ERROR = 0.01
 FAILED = ("incomplete", "end_stop", "oscillating")
+#: The bounded reading of a failure (bounded_failure): a sustained sign flip of s whose tail error stays within this
+#: [m] is a quasi-sliding band, not a failure (the reaching laws that keep s in a small band flip its sign at every
+#: sample or two by design: super-twisting, the discrete law).
+BOUNDED_ERROR = 1e-3
 #: Stroke L [m] (plant FMU start value).
 STROKE = 0.442
 
@@ -43,6 +48,15 @@ def classify_outcome(row: pd.Series) -> str:
     if not math.isfinite(row["settling_time"]):
         return "unsettled"
     return "stable"
+
+
+def bounded_failure(outcome: str, tail_max_error: float) -> bool:
+    """A failure in the bounded reading: 'incomplete', 'end_stop', or 'oscillating' with tail_max_error above
+    BOUNDED_ERROR (an oscillation of s inside a band of at most 1 mm of position error late in every segment is
+    not one; its chattering is still measured by the objectives)."""
+    if outcome in ("incomplete", "end_stop"):
+        return True
+    return outcome == "oscillating" and not tail_max_error <= BOUNDED_ERROR
 
 
 def draw_table(scenario: Scenario, runs: int | None = None, seed: int | None = None) -> pd.DataFrame:

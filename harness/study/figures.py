@@ -13,8 +13,11 @@ import pandas as pd  # noqa: E402
 from harness.study.pareto import front  # noqa: E402
 
 COLOURS = {"smc": "tab:blue", "fsmc": "tab:red", "fsmc_sgn": "tab:purple", "fsmc24": "tab:green",
-           "fsmc25": "tab:orange"}
-MARKERS = {"smc_literal": "s", "fsmc_literal": "D", "smc_bl50": "^", "fsmc_bl50": "v"}
+           "fsmc25": "tab:orange", "constant_rate": "tab:cyan", "exponential_rate": "tab:brown",
+           "super_twisting": "tab:pink", "discrete": "tab:olive", "discrete_bl": "tab:gray"}
+MARKERS = {"smc_literal": "s", "fsmc_literal": "D", "smc_bl50": "^", "fsmc_bl50": "v", "constant_rate_centre": "o",
+           "exponential_rate_centre": "p", "super_twisting_centre": "h", "discrete_centre": "P",
+           "discrete_bl_centre": "X"}
 
 
 def _save(fig: plt.Figure, path: Path) -> None:

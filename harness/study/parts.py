@@ -18,7 +18,7 @@ import pandas as pd
 
 from harness.errors import InputError
 from harness.output.results import atomic_write
-from harness.study import claim, diagnosis, figures, period_check, rule, rulecheck, run, space, summary
+from harness.study import claim, diagnosis, figures, period_check, ranking, rule, rulecheck, run, space, summary
 
 
 def _csv(path: Path, table: pd.DataFrame) -> None:
@@ -33,12 +33,17 @@ def _choices(text: str, allowed: list[str] | tuple[str, ...], option: str) -> li
     return items
 
 
-def points_for(runs: int, variants: int, cells: int, plants: int) -> int:
-    """The fewest design points per variant with which the study makes at least `runs` runs, the references
-    included (one point per variant at the least)."""
+def references_for(variants: list[str] | tuple[str, ...]) -> list[str]:
+    """The space.REFERENCES settings the study runs with these variants (those of a chosen variant)."""
+    return [ref for ref, (variant, _) in space.REFERENCES.items() if variant in variants]
+
+
+def points_for(runs: int, variants: list[str] | tuple[str, ...], cells: int, plants: int) -> int:
+    """The fewest design points per variant with which the study makes at least `runs` runs, the references of
+    these variants included (one point per variant at the least)."""
     per_point = cells * plants
-    refs = len(space.REFERENCES) * per_point
-    return max(1, -(-(runs - refs) // (variants * per_point)))
+    refs = len(references_for(variants)) * per_point
+    return max(1, -(-(runs - refs) // (len(variants) * per_point)))
 
 
 def explore(args: argparse.Namespace) -> int:
@@ -51,10 +56,10 @@ def explore(args: argparse.Namespace) -> int:
         raise InputError(f"--draws {args.draws}: must be >= 0")
     vertices = bool(getattr(args, "vertices", False))
     plants = len(run.study_plants(args.draws, vertices))
-    points = points_for(args.runs, len(variants), len(scenarios) * len(periods), plants)
+    points = points_for(args.runs, variants, len(scenarios) * len(periods), plants)
     study = run.plan(points, args.seed, variants, periods, scenarios, args.draws, vertices=vertices)
     print(f"study: {len(study.specs)} runs ({points} design points per variant x {len(variants)} variants + "
-          f"{len(space.REFERENCES)} references, x {len(scenarios) * len(periods)} cells x {plants} plants), "
+          f"{len(references_for(variants))} references, x {len(scenarios) * len(periods)} cells x {plants} plants), "
           f"seed {args.seed}")
     started = time.perf_counter()
     runs = run.execute(study, jobs=args.jobs, engine=args.engine)
@@ -70,8 +75,8 @@ def explore(args: argparse.Namespace) -> int:
 
 
 def report(runs: pd.DataFrame, out: Path, header: str) -> str:
-    """From the study's runs table: write designs.csv, fronts.csv, dominance.csv, rule_agreement.csv, the Pareto
-    figures and summary.md (header + the answer + the claim's verdicts) into `out`; return the summary text."""
+    """From the study's runs table: write designs.csv, fronts.csv, dominance.csv, rule_agreement.csv, ranking.csv
+    (harness.study.ranking, both readings of robust), the Pareto figures and summary.md (header + the answer + the claim's verdicts) into `out`; return the summary text."""
     designs = run.designs_table(runs)
     fronts = summary.fronts_table(designs)
     dominance = summary.dominance_table(designs)
@@ -83,10 +88,13 @@ def report(runs: pd.DataFrame, out: Path, header: str) -> str:
     _csv(out / "fronts.csv", fronts)
     _csv(out / "dominance.csv", dominance)
     _csv(out / "rule_agreement.csv", agreement)
+    ranks = pd.concat([ranking.ranking_table(designs, reading) for reading in ranking.READINGS], ignore_index=True)
+    _csv(out / "ranking.csv", ranks)
     for x, y in summary.PAIRS:
         figures.pareto_figure(designs, x, y, out / f"pareto_{x}_{y}.png")
     text = (header + f"\nFailed runs: {int(runs['failed'].sum())} of {len(runs)}\n\n"
-            + summary.answer_text(dominance, agreement, front_check, designs) + "\n## Claim IIID-further-tuning\n\n"
+            + summary.answer_text(dominance, agreement, front_check, designs) + "\n" + ranking.ranking_text(ranks)
+            + "\n## Claim IIID-further-tuning\n\n"
             + "".join(f"- {v.text()}\n" for v in verdicts))
     atomic_write(out / "summary.md", lambda f: f.write(text))
     return text

@@ -29,7 +29,7 @@ from harness.inputs.scenarios import Scenario, load_scenario
 from harness.analysis.robust_set import relative_box, vertex_plants
 from harness.analysis.sweep import TABLE_I, matrix_entries, nominal_parameters, worker_pool
 from harness.study import rule, space
-from harness.study.diagnosis import FAILED, classify_outcome, draw_table
+from harness.study.diagnosis import FAILED, bounded_failure, classify_outcome, draw_table
 from harness.study.evaluate import RunSpec, evaluate
 
 #: (scenario label, controller period label) -> scenario file.
@@ -151,28 +151,36 @@ def plan(points: int, seed: int, variants: Sequence[str] = tuple(space.VARIANTS)
          scenarios: Sequence[str] = ("free_motion", "digging"), draws: int = 2, references: bool = True,
          vertices: bool = False) -> StudyPlan:
     """`points` sampled design points per variant (space.sample, the same points at every period and scenario),
-    plus the space.REFERENCES settings, each on every plant of study_plants(draws, vertices)."""
+    plus the space.REFERENCES settings of the chosen variants, each on every plant of study_plants(draws, vertices).
+    A variant runs on its system (space.Variant.system): the cell's scenario with that system."""
     plants = study_plants(draws, vertices)
     cells = {(sc, pe): study_scenario(sc, pe) for pe in periods for sc in scenarios}
-    designs: list[tuple[str, str, dict, dict]] = []
+    systems = {space.VARIANTS[name].system for name in variants}
+    on_system = {(key, system): scenario if system == scenario.system else dataclasses.replace(scenario, system=system)
+                 for key, scenario in cells.items() for system in systems}
+    designs: list[tuple[str, str, dict, dict]] = []  # design, variant, factors shown, factors run
     for name in variants:
-        variant = space.VARIANTS[name]
-        for i, factors in enumerate(space.sample(variant, points, seed)):
-            designs.append((f"{name}-{i}", name, factors, space.controller_params(variant, factors)))
+        for i, factors in enumerate(space.sample(space.VARIANTS[name], points, seed)):
+            designs.append((f"{name}-{i}", name, factors, factors))
     if references:
         for ref, (name, factors) in space.REFERENCES.items():
-            variant = space.VARIANTS[name]
-            full = {"phi_bl": 0.0, **factors}
-            designs.append((ref, name, factors, space.controller_params(variant, full)))
+            if name in variants:
+                paper = space.VARIANTS[name].system == space.PAPER_SYSTEM
+                run_factors = {"phi_bl": 0.0, **factors} if paper else factors
+                designs.append((ref, name, factors, run_factors))
     rows, specs = [], []
-    for (sc, pe), scenario in cells.items():
-        for design, name, factors, params in designs:
-            k = space.slope(params)
+    for (sc, pe) in cells:
+        for design, name, factors, run_factors in designs:
+            variant = space.VARIANTS[name]
+            params = space.controller_params(variant, run_factors, PERIODS[pe])
+            k = space.design_slope(variant, run_factors)
+            scenario = on_system[((sc, pe), variant.system)]
+            shown = {f: factors.get(f, np.nan) for f in space.RANGES}
             for plant in plants.itertuples():
                 rows.append({"design": design, "variant": name, "period": pe, "scenario": sc, "plant": plant.plant,
-                             "kind": plant.kind, "box_corner": plant.box_corner, "E": plant.E, **{f: factors.get(f, np.nan) for f in space.RANGES}, "k_eff": k,
+                             "kind": plant.kind, "box_corner": plant.box_corner, "E": plant.E, **shown, "k_eff": k,
                              "fuzzy_mode": params["fuzzy_mode"]})
-                specs.append(RunSpec(scenario, space.VARIANTS[name].controller, dict(plant.params), dict(params)))
+                specs.append(RunSpec(scenario, variant.controller, dict(plant.params), dict(params)))
     return StudyPlan(pd.DataFrame(rows), specs)
 
 
@@ -180,10 +188,14 @@ def rule_prediction(runs: pd.DataFrame) -> pd.Series:
     """The rule's verdict for each run, from the exact stable interval (k_lo, k_hi) of the sampled linear loop
     (rule.stable_interval, moving piston) at the run's period and input-gain error E: 'stable' inside it,
     'oscillates' above k_hi (or with no stable interval and k_eff above the robustness bound), 'drifts' below k_lo
-    (the residual of an overestimated u_eq wins inside the boundary layer)."""
+    (the residual of an overestimated u_eq wins inside the boundary layer); 'n/a' where k_eff is NaN (a law the
+    rule does not model: space.design_slope)."""
     cache: dict[tuple[str, float], tuple[float, float] | None] = {}
     out = []
     for r in runs.itertuples():
+        if np.isnan(r.k_eff):
+            out.append("n/a")
+            continue
         key = (r.period, round(r.E, 6))
         if key not in cache:
             cache[key] = rule.stable_interval(PERIODS[r.period], r.E)
@@ -219,6 +231,7 @@ def execute(study: StudyPlan, jobs: int | None = None, chunk: int = 400, progres
     runs = pd.concat([study.runs.reset_index(drop=True), metrics], axis=1)
     runs["outcome"] = [classify_outcome(r) for _, r in metrics.iterrows()]
     runs["failed"] = runs["outcome"].isin(FAILED)
+    runs["failed_bounded"] = [bounded_failure(o, e) for o, e in zip(runs["outcome"], runs["tail_max_error"])]
     runs["rule"] = rule_prediction(runs)
     runs["rule_stable"] = runs["rule"] == "stable"
     return runs
@@ -232,17 +245,20 @@ def designs_table(runs: pd.DataFrame) -> pd.DataFrame:
     (rule_stable: all judged plants predicted stable). With vertices also robust_on_matched_vertices (= robust),
     robust_on_box_corners (no run failed on the nominal plant, the draws and the 4 raw box corners),
     robust_without_vertices (the nominal plant and the draws alone), failed_vertices (matched vertices failed) and
-    failed_box_corners."""
+    failed_box_corners. robust_bounded: no judged plant failed in the bounded reading (diagnosis.bounded_failure:
+    an oscillation of s with at most 1 mm of late position error is not a failure)."""
     keys = ["design", "variant", "period", "scenario"]
     judged = runs[runs["kind"] != "box_corner"] if "kind" in runs else runs
     first = judged.groupby(keys, sort=False).first()
     agg = judged.groupby(keys, sort=False).agg(
         **{f"{o}": (o, "max") for o in OBJECTIVES},
         failed_plants=("failed", "sum"), plants=("plant", "count"), rule_stable=("rule_stable", "all"),
+        failed_plants_bounded=("failed_bounded", "sum"),
         oscillating=("outcome", lambda s: bool((s == "oscillating").any())))
     nominal = runs[runs["plant"] == 0].set_index(keys)[list(OBJECTIVES)].add_suffix("_nominal")
     out = pd.concat([first[[*space.RANGES, "k_eff", "fuzzy_mode"]], agg, nominal], axis=1).reset_index()
     out["robust"] = out["failed_plants"] == 0
+    out["robust_bounded"] = out["failed_plants_bounded"] == 0
     if "kind" in runs and (runs["kind"] == "vertex").any():
         corner = runs["box_corner"].astype(bool)
         base = runs["kind"].isin(["nominal", "draw"])

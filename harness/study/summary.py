@@ -78,6 +78,8 @@ def rule_agreement(runs: pd.DataFrame) -> pd.DataFrame:
         o = osc[g.index]
         end = g["outcome"] == "end_stop"
         unconverged = g["outcome"] != "stable"
+        if verdict not in ("oscillates", "drifts", "stable"):
+            continue  # 'n/a': a law the rule does not model
         agree = {"oscillates": o, "drifts": unconverged, "stable": ~o & ~end}[verdict]
         rows.append({"period": period, "variant": variant, "rule": verdict, "runs": len(g),
                      "observed_oscillating": int(o.sum()), "observed_end_stop": int(end.sum()),
@@ -89,6 +91,7 @@ def front_rule_check(fronts: pd.DataFrame) -> pd.DataFrame:
     """For each period: front points, and how many have k_eff below the rule's exact bound for the nominal plant
     (rule.stable_interval at E = 0): a front of robust, non-oscillating points must sit below it."""
     rows = []
+    fronts = fronts[np.isfinite(fronts["k_eff"])] if len(fronts) else fronts  # the laws the rule models
     for period, g in fronts.groupby("period"):
         k_hi = rule.stable_interval(PERIODS[period], 0.0)[1]
         rows.append({"period": period, "k_hi_nominal": k_hi, "front_points": len(g),
@@ -137,7 +140,7 @@ def answer_text(dominance: pd.DataFrame, agreement: pd.DataFrame, front_check: p
     """The study's answer as Markdown: per cell and fuzzy variant, whether it beats SMC and where; with `designs`,
     first the robust points per variant and cell (robust_counts)."""
     lines = robust_counts(designs) if designs is not None else []
-    lines += ["## Where does a fuzzy term beat SMC? (robust points: no failed plant)", ""]
+    lines += ["## Where does a variant beat SMC? (robust points: no failed plant)", ""]
     main = dominance[dominance["x_metric"] == "u_total_variation"]
     for r in main.itertuples():
         if not getattr(r, "robust_points", 0) or pd.isna(getattr(r, "front_points", np.nan)):
