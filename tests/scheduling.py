@@ -68,6 +68,7 @@ COST = {
     "test_study.py": 6, "test_c_robustness.py::test_robustness_valgrind[[]axis_sensors[]]": 5,
     "test_c_robustness.py::test_variable_table_matches_model_description*": 5, "test_other_importer.py": 5,
     "test_win64.py": 5, "test_cli_startup.py": 1, "test_scheduling.py": 1,
+    "test_study_laws.py": 6,  # (not in that run: the file came later)
 }
 
 
