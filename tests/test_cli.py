@@ -147,3 +147,19 @@ def test_sweep_with_params_names_its_files_by_the_set(tmp_path: Path) -> None:
     runs = pd.read_csv(tmp_path / "sweep_digging_boundary_layer_fsmc_runs.csv")
     meta = json.loads((tmp_path / "sweep_digging_boundary_layer_fsmc.json").read_text())
     assert len(runs) == 1 and meta["seed"] == 7 and meta["parameter_set"] == "boundary_layer"
+
+
+def test_a_closed_pipe_stops_the_command_quietly() -> None:
+    """`fsmc-harness list | head -1`: once the reader has gone, the command stops without a word on stderr and
+    exits 141 (128 + SIGPIPE), as a Unix tool killed by the signal would. (The pipe's read end is closed before the
+    command writes, so that every write meets the closed pipe, whatever the timing.)"""
+    import os
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "harness", "list"], cwd=ROOT, stdout=write_end,
+                              stderr=subprocess.PIPE, timeout=60)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == b"", proc.stderr
