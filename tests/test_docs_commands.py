@@ -92,6 +92,8 @@ def test_own_plant_commands_run_as_written(tmp_path: Path) -> None:
     assert (plant / "out" / "design_runs" / "two_mass_drive_step_design.csv").is_file()
     accept_output = next(o for c, o in zip(commands, outputs) if " accept " in c)
     assert "PASS" in accept_output and "FAIL" not in accept_output
+    closed = next(line for line in accept_output.splitlines() if line.startswith("closed loop vs oracle"))
+    assert "two_mass_drive_step" in closed and "nothing to run" not in closed  # the user's scenario beside the design
     assert "design scenarios" in outputs[-1]
 
 

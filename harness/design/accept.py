@@ -11,7 +11,9 @@
   phi for those), in every fuzzy mode; a design that tracks outputs is also given a random r (and random x_ref,
   dx_ref, which it must ignore), the oracle making x_ref, dx_ref from r (its equilibrium solve, or its own exact
   discretisation of the reference model, x_m from 0);
-* closed loop vs oracle: every design scenario of the design (designs/scenarios/), run on the two FMUs by the
+* closed loop vs oracle: every design scenario of the design (design_scenarios_of: those of designs/scenarios/ that
+  name it, and those in the design file's own folder whose [scenario] design is that file; not one that runs a
+  plant FMU of its own, [plant] fmu, which the oracle's linear plant cannot follow), run on the two FMUs by the
   generic master, sample by sample: the controller's u equals the oracle's law at the loop's own state (and at
   the oracle's x_ref of the scenario's r, for a design that tracks outputs), and the plant's next state the
   oracle's exact discretisation (of the deviation model about the design's operating point, x_op and u_op as the
@@ -215,13 +217,53 @@ def sample_by_sample(scenario: DesignScenario, dist: Path, controller: dict | No
     return worst_law, worst_step
 
 
+def _names_design(path: Path, design_file: Path) -> dict | None:
+    """The TOML of the file at `path` if it is a design scenario whose [scenario] design is the file `design_file` (a
+    path relative to the scenario), else None (also for a file that is not TOML or has no [scenario] design)."""
+    import tomllib
+
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    table = raw.get("scenario")
+    named = table.get("design") if isinstance(table, dict) else None
+    if not isinstance(named, str) or not named.endswith(".toml"):
+        return None
+    return raw if (path.parent / named).resolve() == design_file.resolve() else None
+
+
+def design_scenarios_of(design: Design) -> tuple[list[DesignScenario], list[str]]:
+    """The design scenarios the closed-loop check runs for `design`: those of designs/scenarios/ whose design has its
+    name, then those in the folder of its design file that name that file; and the files left out because they run
+    a plant FMU of their own ([plant] fmu; not loaded, so that an FMU not built yet is no error here)."""
+    found: dict[Path, DesignScenario] = {}
+    own_plant: list[str] = []
+    for path in sorted(SCENARIOS.glob("*.toml")):
+        scenario = load_design_scenario(path)
+        if scenario.design.name == design.name:
+            found[path.resolve()] = scenario
+    for path in sorted(Path(design.path).parent.glob("*.toml")):
+        raw = None if path.resolve() in found else _names_design(path, Path(design.path))
+        if raw is None:
+            continue
+        plant = raw.get("plant")
+        if isinstance(plant, dict) and "fmu" in plant:
+            own_plant.append(path.name)
+            continue
+        found[path.resolve()] = load_design_scenario(path)
+    return [sc for sc in found.values() if sc.plant_fmu is None], own_plant
+
+
 def check_closed_loop(dist: Path, design: Design) -> CheckResult:
-    """Every design scenario of this design, with plain SMC and with the design's law, sample by sample."""
-    names = [p.stem for p in sorted(SCENARIOS.glob("*.toml"))]
-    scenarios = [sc for sc in (load_design_scenario(nm) for nm in names) if sc.design.name == design.name]
+    """Every design scenario of this design (design_scenarios_of), with plain SMC and with the design's law, sample by
+    sample."""
+    scenarios, own_plant = design_scenarios_of(design)
+    skipped = (f"; left out, running a plant FMU of their own: {', '.join(own_plant)}" if own_plant else "")
     if not scenarios:
         return CheckResult(f"closed loop vs oracle (design {design.name})", True,
-                           f"no design scenario names design '{design.name}' in designs/scenarios/: nothing to run")
+                           f"no design scenario of design '{design.name}' in designs/scenarios/ or beside its file "
+                           f"{design.path}: nothing to run" + skipped)
     worst, parts = 0.0, []
     for scenario in scenarios:
         for overrides in ({"fuzzy_mode": 0}, {}):
@@ -230,7 +272,7 @@ def check_closed_loop(dist: Path, design: Design) -> CheckResult:
             parts.append(f"{scenario.name}{' smc' if overrides else ''} {max(law, step):.1e}")
     return CheckResult(f"closed loop vs oracle (design {design.name})", worst <= TOLERANCE,
                        f"max relative difference, law and plant step, sample by sample = {worst:.2e} "
-                       f"(tolerance {TOLERANCE:g}): " + ", ".join(parts))
+                       f"(tolerance {TOLERANCE:g}): " + ", ".join(parts) + skipped)
 
 
 def run_design_acceptance(controller: Path, plant: Path, design_file: Path) -> list[CheckResult]:
