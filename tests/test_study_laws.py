@@ -1,5 +1,5 @@
 """The reaching laws on the excavator axis: the system excavator_axis_laws (dist/excavator.fmu, the design controller
-of designs/excavator.toml, on the hydraulic axis), the example designs of designs/examples/excavator_laws/, the
+of designs/excavator.toml, on the hydraulic axis), the law designs designs/excavator_<law>.toml, the
 study's reaching-law variants and their ranking, and the discrete law's sampled zero dynamics.
 
 The closed loops here are 0.6 s to 1 s long (the agreement with fsmc.fmu and the law terms are checked sample by
@@ -26,8 +26,9 @@ from harness.errors import InputError
 from harness.study import diagnosis, ranking, rule, run, space
 
 ROOT = Path(__file__).resolve().parents[1]
-LAWS = ROOT / "designs" / "examples" / "excavator_laws"
-LAW_FILES = sorted(LAWS.glob("excavator_*.toml"))
+LAWS = ROOT / "designs"
+LAW_FILES = [LAWS / f"excavator_{law}.toml" for law in
+             ("constant_rate", "exponential_rate", "power_rate", "super_twisting", "discrete")]
 SYSTEM = named_system(space.LAWS_SYSTEM)
 
 
