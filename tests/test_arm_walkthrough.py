@@ -5,13 +5,14 @@ FMU, a 0.1 rad step of both joints on the arm FMU (1 s at 1 ms) and `accept --sc
 payload (0.5 s per plant, 5 plants); then one criterion tightened so that a named vertex fails."""
 from __future__ import annotations
 
-import re
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+
+from tools import bash_block_commands
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGE = ROOT / "docs" / "your-plant.md"
@@ -20,9 +21,7 @@ SECTION = "## 7. A nonlinear two-link arm"
 
 def section_commands() -> list[str]:
     """The command lines of the ```bash blocks of the arm's section, in order."""
-    text = PAGE.read_text(encoding="utf-8").split(SECTION)[1].split("\n## ")[0]
-    blocks = re.findall(r"^```bash\n(.*?)^```", text, re.S | re.M)
-    return [line.strip() for block in blocks for line in block.splitlines() if line.strip()]
+    return bash_block_commands(PAGE.read_text(encoding="utf-8").split(SECTION)[1].split("\n## ")[0])
 
 
 @pytest.fixture(scope="module")

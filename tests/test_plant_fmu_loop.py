@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from test_docs_commands import OWN_PLANT, readme_commands
+from tools import bash_block_commands
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGE = ROOT / "docs" / "your-plant.md"
@@ -28,9 +29,7 @@ COVERED = ("fsmc-harness build --design my_plant/", "fsmc-harness run-design my_
 def page_commands() -> list[str]:
     """The command lines of the page's ```bash blocks before the two-link arm's section (which
     tests/test_arm_walkthrough.py runs), in order."""
-    text = PAGE.read_text(encoding="utf-8").split("\n## 7. A nonlinear two-link arm")[0]
-    blocks = re.findall(r"^```bash\n(.*?)^```", text, re.S | re.M)
-    return [line.strip() for block in blocks for line in block.splitlines() if line.strip()]
+    return bash_block_commands(PAGE.read_text(encoding="utf-8").split("\n## 7. A nonlinear two-link arm")[0])
 
 
 @pytest.fixture(scope="module")

@@ -70,3 +70,11 @@ def require_paper() -> Path:
     if not paper.is_file():
         pytest.fail(f"FSMC_PAPER={paper}: no such file", pytrace=False)
     return paper
+
+
+def bash_block_commands(text: str) -> list[str]:
+    """The command lines of the ```bash blocks of a Markdown text, in order (blank lines left out)."""
+    import re
+
+    blocks = re.findall(r"^```bash\n(.*?)^```", text, re.S | re.M)
+    return [line.strip() for block in blocks for line in block.splitlines() if line.strip()]

@@ -29,7 +29,6 @@ divided by T. `--vary` re-linearizes the same way at every vertex (the operating
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ import numpy as np
 
 from harness.design.uncertainty import MatchingReport, UncertainModel
 from harness.errors import InputError
+from harness.inputs.assignments import finite_number
 from harness.simulation.me_plant import MEPlant, MEVariable, continuous_states, variables
 
 #: Relative step of the central differences (of max(|value|, nominal)).
@@ -103,14 +103,8 @@ def parse_assignment(text: str, option: str) -> tuple[str, str]:
 
 
 def parse_number(text: str, option: str) -> float:
-    """A finite number, one InputError line otherwise."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"{option}: {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise InputError(f"{option}: {text!r} is not finite")
-    return value
+    """A finite number, one InputError line otherwise (harness.inputs.assignments.finite_number)."""
+    return finite_number(text, option)
 
 
 def parse_range(text: str, option: str) -> tuple[float, float]:
@@ -285,7 +279,7 @@ class Problem:
                                   STEP * max(abs(base[u]), self.nominal(u))) for u in inputs]
         finally:
             plant.close()
-        n, m = len(states), len(inputs)
+        n = len(states)
         phi_x = np.column_stack([c[0] for c in cols_x])
         phi_u = np.column_stack([c[0] for c in cols_u])
         a = np.real(logm(phi_x)) / HORIZON

@@ -20,18 +20,24 @@ def parameters_of(dist: Path = DIST) -> dict[str, dict[str, str]]:
     return out
 
 
+def finite_number(text: str, where: str) -> float:
+    """`text` as a finite number; otherwise one InputError line "<where>: '<text>' is not a number" (or "is not
+    finite")."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(f"{where}: {text.strip()!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{where}: {text.strip()!r} is not finite")
+    return value
+
+
 def assignment(item: str, option: str = "--set") -> tuple[str, float]:
     """One NAME=VALUE of `option` as (NAME, a finite number); one InputError line naming the item otherwise."""
     name, eq, text = item.partition("=")
     if not eq or not name.strip():
         raise InputError(f"{option} {item!r}: expected NAME=VALUE")
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"{option} {item!r}: '{text.strip()}' is not a number") from None
-    if not math.isfinite(value):
-        raise InputError(f"{option} {item!r}: '{text.strip()}' is not finite")
-    return name.strip(), value
+    return name.strip(), finite_number(text, f"{option} {item!r}")
 
 
 def parse_assignments(items: list[str], dist: Path = DIST) -> tuple[dict[str, float], dict[str, float]]:
